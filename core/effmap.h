@@ -1,0 +1,124 @@
+/*
+ * effmap.h - efficiency maps: a grid of efficiency over (torque, speed).
+ *
+ * A map is a torque axis (Nm, strictly ascending) by a speed axis (rpm,
+ * strictly ascending) with an efficiency in (0, 1] per grid point, or NaN
+ * where the point was not measured (null in JSON). model.md section 5:
+ *   - inside the grid, over a cell whose four corners are defined: bilinear;
+ *   - a point in a cell with an undefined corner, or outside the grid, takes
+ *     the value of the nearest defined grid point. "Nearest" is decided in
+ *     grid-index units (a step along either axis counts 1), from the grid
+ *     point nearest the query after clamping it into the grid; the nearest
+ *     defined point of every grid point is precomputed by effmap_init, so a
+ *     lookup is O(1) (docs/model.md, "Map lookup").
+ * The struct is plain data with fixed-size arrays: copy it with `=`, share it
+ * read-only between threads, never free it.
+ */
+#ifndef TW_EFFMAP_H
+#define TW_EFFMAP_H
+
+#include <math.h>
+#include <stddef.h>
+
+#include "status.h"
+
+#define EFFMAP_MAX_AXIS 64    /* grid points per axis */
+#define EFFMAP_BUCKETS 128    /* index acceleration table per axis */
+
+typedef struct effmap_axis {
+    int n;                              /* points, 2..EFFMAP_MAX_AXIS */
+    double v[EFFMAP_MAX_AXIS];          /* ascending values (Nm or rpm) */
+    double bucket_inv_w;                /* 1 / bucket width (1/Nm or 1/rpm) */
+    unsigned char bucket[EFFMAP_BUCKETS]; /* largest i with v[i] <= bucket start */
+} effmap_axis;
+
+typedef struct effmap {
+    effmap_axis torque;                 /* Nm */
+    effmap_axis speed;                  /* rpm */
+    /* efficiency, row-major by torque: eff[i * EFFMAP_MAX_AXIS + j] is at
+     * (torque.v[i], speed.v[j]); NaN = undefined */
+    double eff[EFFMAP_MAX_AXIS * EFFMAP_MAX_AXIS];
+    /* value of the nearest defined grid point of each grid point */
+    double nearest[EFFMAP_MAX_AXIS * EFFMAP_MAX_AXIS];
+    int n_defined;                      /* defined grid points, >= 1 */
+} effmap;
+
+/* Build *m (OUT, caller-owned) from axes and a row-major value array of
+ * n_torque * n_speed efficiencies (NaN = undefined). Validates: 2..64 points
+ * per axis, strictly ascending finite axes, values NaN or in (0, 1], at least
+ * one defined value. On failure *m is unspecified and err says why. */
+tw_status effmap_init(effmap *m, int n_torque, const double *torque_nm, int n_speed,
+                      const double *speed_rpm, const double *eff, tw_error *err);
+
+/* Gaussian smoothing of the defined values of *m in place (normalised
+ * convolution: undefined points neither contribute nor receive a value).
+ * sigma in grid steps; half-width ceil(3 sigma); sigma <= 0 is a no-op.
+ * Paper 000 Table 2 smooths the motor map with 0.7 and the inverter with 0.1. */
+void effmap_smooth(effmap *m, double sigma_cells);
+
+/* Efficiency at (torque_nm, speed_rpm). Pure, thread-safe, O(1). */
+static inline double effmap_lookup(const effmap *m, double torque_nm, double speed_rpm);
+
+/* Efficiency at grid point (i, j): NaN when undefined. */
+static inline double effmap_at(const effmap *m, int i, int j)
+{
+    return m->eff[i * EFFMAP_MAX_AXIS + j];
+}
+
+/* Comparison of two maps over the grid points defined in both (paper 001,
+ * eq. 17, Table 3). The maps must share axes. */
+typedef struct effmap_diff {
+    int cells_compared;
+    double mean_abs_diff;   /* efficiency fraction */
+    double std_abs_diff;
+    double max_abs_diff;
+} effmap_diff;
+
+/* Compare a with b (same axes) point by point; OUT *diff. Returns TW_EINVAL
+ * when the axes differ, TW_ENODATA when no point is defined in both. */
+tw_status effmap_compare(const effmap *a, const effmap *b, effmap_diff *diff, tw_error *err);
+
+/* ---- inline lookup ---------------------------------------------------- */
+
+/* Index i with v[i] <= x < v[i+1] (x already clamped into [v[0], v[n-1]]),
+ * never n-1, and the fraction of x between v[i] and v[i+1]. */
+static inline int effmap__locate(const effmap_axis *a, double x, double *frac)
+{
+    int b = (int)((x - a->v[0]) * a->bucket_inv_w);
+    if (b >= EFFMAP_BUCKETS)
+        b = EFFMAP_BUCKETS - 1;
+    int i = a->bucket[b];
+    while (i < a->n - 2 && a->v[i + 1] <= x)
+        i++;
+    *frac = (x - a->v[i]) / (a->v[i + 1] - a->v[i]);
+    return i;
+}
+
+static inline double effmap_lookup(const effmap *m, double torque_nm, double speed_rpm)
+{
+    const effmap_axis *ta = &m->torque, *sa = &m->speed;
+    double t = torque_nm, s = speed_rpm;
+    /* outside the grid (or NaN): clamp to the border */
+    if (!(t >= ta->v[0]))
+        t = ta->v[0];
+    else if (t > ta->v[ta->n - 1])
+        t = ta->v[ta->n - 1];
+    if (!(s >= sa->v[0]))
+        s = sa->v[0];
+    else if (s > sa->v[sa->n - 1])
+        s = sa->v[sa->n - 1];
+    double ft, fs;
+    int i = effmap__locate(ta, t, &ft);
+    int j = effmap__locate(sa, s, &fs);
+    const double *e = &m->eff[i * EFFMAP_MAX_AXIS + j];
+    double e00 = e[0], e01 = e[1], e10 = e[EFFMAP_MAX_AXIS], e11 = e[EFFMAP_MAX_AXIS + 1];
+    if (e00 == e00 && e01 == e01 && e10 == e10 && e11 == e11) { /* all defined */
+        double lo = e00 + (e01 - e00) * fs;
+        double hi = e10 + (e11 - e10) * fs;
+        return lo + (hi - lo) * ft;
+    }
+    int ni = i + (ft >= 0.5), nj = j + (fs >= 0.5);
+    return m->nearest[ni * EFFMAP_MAX_AXIS + nj];
+}
+
+#endif /* TW_EFFMAP_H */
