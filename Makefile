@@ -12,7 +12,7 @@
 BUILD    ?= build
 SAN      ?= 0
 CC       ?= cc
-PKGS     := libmicrohttpd libcjson sqlite3 libcurl
+PKGS     := libmicrohttpd libcjson sqlite3 libcurl libcrypto
 PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null)
 CHECK_CFLAGS := $(shell pkg-config --cflags check 2>/dev/null)
@@ -75,7 +75,16 @@ $(BUILD)/obj/%.o: %.c
 $(CORE_LIB): $(call obj,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(AR) rcs $@ $^
-$(STORAGE_LIB): $(call obj,$(STORAGE_SRC))
+# migrations/*.sql embedded into the storage library (bin/tripwattd runs from any cwd)
+MIGRATIONS  := $(sort $(wildcard migrations/*.sql))
+MIGRATIONS_C := $(BUILD)/gen/store_migrations_data.c
+$(MIGRATIONS_C): $(MIGRATIONS) storage/gen_migrations.sh
+	@mkdir -p $(dir $@)
+	sh storage/gen_migrations.sh $(MIGRATIONS) > $@.tmp && mv $@.tmp $@
+$(BUILD)/obj/gen/store_migrations_data.o: $(MIGRATIONS_C)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(STORAGE_LIB): $(call obj,$(STORAGE_SRC)) $(if $(STORAGE_SRC),$(BUILD)/obj/gen/store_migrations_data.o)
 	@mkdir -p $(dir $@)
 	$(AR) rcs $@ $^
 $(API_LIB): $(call obj,$(API_SRC))

@@ -2,7 +2,7 @@
 # Install the Debian packages tripwatt needs, when missing.
 # As root: apt-get. Otherwise: print the exact command and fail.
 set -eu
-PKGS="gcc make pkg-config libmicrohttpd-dev libcjson-dev libsqlite3-dev libcurl4-openssl-dev check sqlite3 curl wrk"
+PKGS="gcc make pkg-config libmicrohttpd-dev libcjson-dev libsqlite3-dev libcurl4-openssl-dev check sqlite3 curl wrk libssl-dev"
 missing=""
 for p in $PKGS; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
