@@ -44,8 +44,8 @@ typedef enum preprocess_warning {
 const char *preprocess_warning_code(preprocess_warning w); /* "no_elevation" */
 const char *preprocess_warning_text(preprocess_warning w);
 
-/* 1 Hz channels of one trip. Every array holds n values; voltage_v and
- * p_meas_w are NULL when the log has no such channel. Owned by the struct:
+/* 1 Hz channels of one trip. Every array holds n values (voltage_v and
+ * p_meas_w only when has_voltage / has_p_meas). Owned by the struct:
  * trip_channels_init / trip_channels_free; preprocess_run reuses capacity. */
 typedef struct trip_channels {
     size_t n;
@@ -59,8 +59,10 @@ typedef struct trip_channels {
     double *elev_m;           /* m, resampled altitude (0 without altitude) */
     double *dh_m;             /* m, per-second elevation difference, smoothed */
     double *slope_rad;        /* rad */
-    double *voltage_v;        /* V, or NULL */
-    double *p_meas_w;         /* W, V*I or bat_power_w, or NULL */
+    double *voltage_v;        /* V; valid only when has_voltage */
+    double *p_meas_w;         /* W, V*I or bat_power_w; valid only when has_p_meas */
+    int has_voltage;
+    int has_p_meas;
     unsigned char *seg_start; /* 1 at the first sample of each segment */
     size_t n_segments;
     unsigned warnings;        /* bit (1u << preprocess_warning) */

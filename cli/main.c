@@ -1,0 +1,565 @@
+/*
+ * main.c - bin/tripwatt: offline commands over core/ (simulate, sweep, synth,
+ * vehicle default), and the client commands of client.c for the daemon.
+ *
+ * Exit status: 0 success, 2 bad input ("FILE:LINE: what" on stderr), 1 other
+ * failures (interfaces.md section 3).
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "client.h"
+#include "metrics.h"
+#include "pipeline.h"
+#include "sim.h"
+#include "synth.h"
+#include "tripio.h"
+#include "vehicle.h"
+
+#define EXIT_BAD_INPUT 2
+#define READ_CHUNK 65536
+#define MAX_JSON_FILE (256u << 20) /* bytes, a JSON trip or profile file */
+
+static void usage(FILE *f)
+{
+    fputs("usage: tripwatt COMMAND [ARGS]\n"
+          "offline:\n"
+          "  simulate FILE|- [--vehicle PROFILE.json] [--payload-kg KG] [--json | --series]\n"
+          "  sweep [--speeds 10,20,...] [--vehicle F] [--payload-kg KG] [--json]\n"
+          "  synth --kind city|highway --minutes M --seed S [--payload-kg KG]\n"
+          "        [--effect PARAM=VALUE]... [--noise-a A] [--gps-jitter-m M]\n"
+          "        [--start ISO8601|EPOCH] [--hilliness H]\n"
+          "  vehicle default\n"
+          "daemon client (--server URL or TRIPWATT_SERVER):\n"
+          "  upload FILE [--vehicle ID] [--payload-kg KG], trips, trip ID,\n"
+          "  series ID [--csv], job ID [--wait], fleet\n",
+          f);
+}
+
+/* "FILE:LINE: message" (LINE omitted when 0), returns EXIT_BAD_INPUT. */
+static int bad_input(const char *file, const tw_error *err)
+{
+    if (err->line > 0)
+        fprintf(stderr, "%s:%ld: %s\n", file, err->line, err->message);
+    else
+        fprintf(stderr, "%s: %s\n", file, err->message);
+    return EXIT_BAD_INPUT;
+}
+
+static int parse_double(const char *s, double *out)
+{
+    char *end;
+    errno = 0;
+    double x = strtod(s, &end);
+    if (end == s || *end != '\0' || errno == ERANGE || !isfinite(x))
+        return -1;
+    *out = x;
+    return 0;
+}
+
+/* Read a whole file (or stdin for "-") into a NUL-terminated heap buffer
+ * (OUT *data, caller frees; OUT *len). */
+static int read_all(const char *path, char **data, size_t *len, size_t max)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f)
+        return -1;
+    size_t cap = 1 << 16, n = 0;
+    char *buf = malloc(cap + 1);
+    int rc = -1;
+    if (!buf)
+        goto out_close;
+    for (;;) {
+        if (n == cap) {
+            if (cap >= max)
+                goto out_free;
+            cap *= 2;
+            char *nb = realloc(buf, cap + 1);
+            if (!nb)
+                goto out_free;
+            buf = nb;
+        }
+        size_t got = fread(buf + n, 1, cap - n, f);
+        n += got;
+        if (got == 0)
+            break;
+    }
+    if (ferror(f))
+        goto out_free;
+    buf[n] = '\0';
+    *data = buf;
+    *len = n;
+    buf = NULL;
+    rc = 0;
+out_free:
+    free(buf);
+out_close:
+    if (f != stdin)
+        fclose(f);
+    return rc;
+}
+
+/* Load a vehicle profile file into *v (OUT), or the default when path NULL. */
+static int load_vehicle(const char *path, vehicle *v)
+{
+    if (!path) {
+        vehicle_default(v);
+        return 0;
+    }
+    char *text;
+    size_t len;
+    if (read_all(path, &text, &len, MAX_JSON_FILE) != 0) {
+        fprintf(stderr, "%s: cannot read: %s\n", path, strerror(errno));
+        return 1;
+    }
+    tw_error err;
+    tw_error_clear(&err);
+    tw_status st = vehicle_from_json_text(v, text, len, &err);
+    free(text);
+    if (st)
+        return bad_input(path, &err);
+    return 0;
+}
+
+/* Parse a trip file (CSV streamed in chunks, or JSON when it starts with
+ * '{') into *raw (OUT). */
+static int load_trip(const char *path, trip_raw *raw, trip_meta *meta)
+{
+    tw_error err;
+    tw_error_clear(&err);
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
+        return 1;
+    }
+    char *chunk = malloc(READ_CHUNK);
+    tripio_csv *p = NULL;
+    int rc = 1;
+    tw_status st = TW_OK;
+    if (!chunk || tripio_csv_new(&p) != TW_OK)
+        goto out_free;
+    size_t got = fread(chunk, 1, READ_CHUNK, f);
+    size_t lead = 0;
+    while (lead < got && (chunk[lead] == ' ' || chunk[lead] == '\n' || chunk[lead] == '\r' ||
+                          chunk[lead] == '\t'))
+        lead++;
+    if (lead < got && chunk[lead] == '{') { /* columnar JSON */
+        size_t cap = READ_CHUNK, n = got;
+        char *all = chunk;
+        chunk = NULL;
+        while (got > 0) {
+            if (n == cap) {
+                if (cap >= MAX_JSON_FILE) {
+                    fprintf(stderr, "%s: larger than %u bytes\n", path, MAX_JSON_FILE);
+                    free(all);
+                    goto out_free;
+                }
+                char *nb = realloc(all, cap * 2);
+                if (!nb) {
+                    free(all);
+                    goto out_free;
+                }
+                all = nb;
+                cap *= 2;
+            }
+            got = fread(all + n, 1, cap - n, f);
+            n += got;
+        }
+        st = tripio_parse_json(all, n, raw, meta, &err);
+        free(all);
+    } else {
+        while (got > 0 && st == TW_OK) {
+            st = tripio_csv_feed(p, chunk, got, &err);
+            got = fread(chunk, 1, READ_CHUNK, f);
+        }
+        if (st == TW_OK)
+            st = tripio_csv_finish(p, raw, &err);
+    }
+    if (ferror(f)) {
+        fprintf(stderr, "%s: read error\n", path);
+        goto out_free;
+    }
+    rc = st ? bad_input(path, &err) : 0;
+out_free:
+    tripio_csv_free(p);
+    free(chunk);
+    if (f != stdin)
+        fclose(f);
+    return rc;
+}
+
+static void print_json(cJSON *o)
+{
+    char *s = cJSON_Print(o);
+    if (s) {
+        fputs(s, stdout);
+        fputc('\n', stdout);
+        cJSON_free(s);
+    }
+}
+
+static void print_metrics_text(const char *file, const trip_metrics *m, const trip_channels *ch)
+{
+    printf("trip            %s\n", file);
+    printf("distance        %.3f km in %.0f s (%.1f km/h average)\n", m->distance_km,
+           m->duration_s, m->avg_speed_kmh);
+    printf("energy          simulated %.1f Wh", m->sim_wh);
+    if (m->has_measured)
+        printf(", measured %.1f Wh", m->meas_wh);
+    printf("\nWh/km           simulated %.2f", m->sim_wh_per_km);
+    if (m->has_measured)
+        printf(", measured %.2f, error %+.2f %%", m->meas_wh_per_km, m->error_pct);
+    printf("\n  propulsion    simulated %.2f", m->sim_propulsion_wh_per_km);
+    if (m->has_measured)
+        printf(", measured %.2f", m->meas_propulsion_wh_per_km);
+    printf("\n  regeneration  simulated %.2f", m->sim_regen_wh_per_km);
+    if (m->has_measured)
+        printf(", measured %.2f", m->meas_regen_wh_per_km);
+    printf("\n");
+    if (m->has_measured)
+        printf("power           MAE %.1f W, RMSE %.1f W, NRMSE %.4f, r %.4f (p %.3g)\n", m->mae_w,
+               m->rmse_w, m->nrmse, m->r, m->p);
+    for (int w = 0; w < PP_WARN_COUNT; w++)
+        if (ch->warnings & (1u << w))
+            printf("warning         %s: %s\n", preprocess_warning_code((preprocess_warning)w),
+                   preprocess_warning_text((preprocess_warning)w));
+}
+
+static int cmd_simulate(int argc, char **argv)
+{
+    const char *file = NULL, *vfile = NULL;
+    double payload = NAN;
+    int json = 0, series = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--vehicle") == 0 && i + 1 < argc)
+            vfile = argv[++i];
+        else if (strcmp(argv[i], "--series") == 0)
+            series = 1;
+        else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
+            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+                fprintf(stderr, "tripwatt simulate: --payload-kg needs a number >= 0\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(argv[i], "--json") == 0)
+            json = 1;
+        else if (!file && (argv[i][0] != '-' || strcmp(argv[i], "-") == 0))
+            file = argv[i];
+        else {
+            fprintf(stderr, "tripwatt simulate: unexpected argument '%s'\n", argv[i]);
+            return EXIT_BAD_INPUT;
+        }
+    }
+    if (!file) {
+        fprintf(stderr, "usage: tripwatt simulate FILE|- [--vehicle F] [--payload-kg KG] [--json]\n");
+        return EXIT_BAD_INPUT;
+    }
+    int rc = 1;
+    vehicle *veh = malloc(sizeof *veh);
+    trip_raw raw;
+    trip_meta meta = {.payload_kg = NAN};
+    pipeline_result res;
+    trip_raw_init(&raw);
+    pipeline_result_init(&res);
+    if (!veh)
+        goto out_free;
+    rc = load_vehicle(vfile, veh);
+    if (rc)
+        goto out_free;
+    rc = load_trip(file, &raw, &meta);
+    if (rc)
+        goto out_free;
+    if (isnan(payload))
+        payload = meta.payload_kg; /* NaN when absent: the vehicle's default */
+    tw_error err;
+    tw_error_clear(&err);
+    if (pipeline_run(&raw, veh, payload, &res, &err) != TW_OK) {
+        rc = bad_input(file, &err);
+        goto out_free;
+    }
+    if (series) {
+        for (int k = 0; k < PIPELINE_SERIES_COUNT; k++)
+            printf("%s%s", k ? "," : "", pipeline_series_name(k));
+        printf("\n");
+        for (size_t i = 0; i < res.ch.n; i++)
+            for (int k = 0; k < PIPELINE_SERIES_COUNT; k++) {
+                double x = pipeline_series_value(&res, k, i);
+                printf(isnan(x) ? "%s" : "%s%.6g", k ? "," : "", x);
+                printf(k == PIPELINE_SERIES_COUNT - 1 ? "\n" : "");
+            }
+    } else if (json) {
+        cJSON *o = cJSON_CreateObject(), *m = NULL, *w = NULL;
+        if (!o || metrics_to_json(&res.metrics, &m) || !cJSON_AddItemToObject(o, "metrics", m) ||
+            pipeline_warnings_json(&res.ch, &w) || !cJSON_AddItemToObject(o, "warnings", w)) {
+            cJSON_Delete(o);
+            rc = 1;
+            goto out_free;
+        }
+        print_json(o);
+        cJSON_Delete(o);
+    } else {
+        print_metrics_text(file, &res.metrics, &res.ch);
+    }
+    rc = 0;
+out_free:
+    pipeline_result_free(&res);
+    trip_raw_free(&raw);
+    free(veh);
+    return rc;
+}
+
+static int cmd_sweep(int argc, char **argv)
+{
+    const char *vfile = NULL, *speeds = "10,20,30,40,50,60,70,80,90,100";
+    double payload = NAN;
+    int json = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--vehicle") == 0 && i + 1 < argc)
+            vfile = argv[++i];
+        else if (strcmp(argv[i], "--speeds") == 0 && i + 1 < argc)
+            speeds = argv[++i];
+        else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
+            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+                fprintf(stderr, "tripwatt sweep: --payload-kg needs a number >= 0\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(argv[i], "--json") == 0)
+            json = 1;
+        else {
+            fprintf(stderr, "tripwatt sweep: unexpected argument '%s'\n", argv[i]);
+            return EXIT_BAD_INPUT;
+        }
+    }
+    vehicle *veh = malloc(sizeof *veh);
+    if (!veh)
+        return 1;
+    int rc = load_vehicle(vfile, veh);
+    if (rc) {
+        free(veh);
+        return rc;
+    }
+    cJSON *root = cJSON_CreateObject();
+    cJSON *rows = root ? cJSON_AddArrayToObject(root, "rows") : NULL;
+    if (!rows) {
+        rc = 1;
+        goto out_free;
+    }
+    if (!json)
+        printf("%10s %10s %10s %10s %8s %8s\n", "speed_kmh", "wh_per_km", "motor_rpm",
+               "torque_nm", "eta_m", "eta_inv");
+    const char *p = speeds;
+    while (*p) {
+        char *end;
+        errno = 0;
+        double s = strtod(p, &end);
+        if (end == p || errno || !(s > 0.0) || !isfinite(s) || (*end && *end != ',')) {
+            fprintf(stderr, "tripwatt sweep: --speeds must be positive numbers separated by commas\n");
+            rc = EXIT_BAD_INPUT;
+            goto out_free;
+        }
+        sim_point pt;
+        tw_error err;
+        tw_error_clear(&err);
+        if (sim_constant_speed(veh, payload, s, &pt, &err) != TW_OK) {
+            fprintf(stderr, "tripwatt sweep: %s\n", err.message);
+            rc = EXIT_BAD_INPUT;
+            goto out_free;
+        }
+        if (json) {
+            cJSON *row = cJSON_CreateObject();
+            if (!row || !cJSON_AddItemToArray(rows, row) ||
+                !cJSON_AddNumberToObject(row, "speed_kmh", pt.speed_kmh) ||
+                !cJSON_AddNumberToObject(row, "wh_per_km", pt.wh_per_km) ||
+                !cJSON_AddNumberToObject(row, "motor_rpm", pt.motor_rpm) ||
+                !cJSON_AddNumberToObject(row, "motor_torque_nm", pt.motor_torque_nm) ||
+                !cJSON_AddNumberToObject(row, "eta_motor", pt.eta_motor) ||
+                !cJSON_AddNumberToObject(row, "eta_inverter", pt.eta_inverter) ||
+                !cJSON_AddNumberToObject(row, "p_bat_w", pt.p_bat_w)) {
+                rc = 1;
+                goto out_free;
+            }
+        } else {
+            printf("%10.1f %10.3f %10.1f %10.3f %8.4f %8.4f\n", pt.speed_kmh, pt.wh_per_km,
+                   pt.motor_rpm, pt.motor_torque_nm, pt.eta_motor, pt.eta_inverter);
+        }
+        p = *end ? end + 1 : end;
+    }
+    if (json)
+        print_json(root);
+out_free:
+    cJSON_Delete(root);
+    free(veh);
+    return rc;
+}
+
+static int stdout_sink(void *ctx, const char *data, size_t len)
+{
+    (void)ctx;
+    return fwrite(data, 1, len, stdout) == len ? 0 : -1;
+}
+
+static int cmd_synth(int argc, char **argv)
+{
+    synth_options o;
+    synth_options_default(&o);
+    const char *vfile = NULL;
+    char effects_text[512] = "";
+    size_t eff_len = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
+        double x = 0.0;
+        if (!val && strncmp(a, "--", 2) == 0) {
+            fprintf(stderr, "tripwatt synth: %s needs a value\n", a);
+            return EXIT_BAD_INPUT;
+        }
+        if (strcmp(a, "--kind") == 0) {
+            if (strcmp(val, "city") == 0)
+                o.kind = SYNTH_CITY;
+            else if (strcmp(val, "highway") == 0)
+                o.kind = SYNTH_HIGHWAY;
+            else {
+                fprintf(stderr, "tripwatt synth: --kind is city or highway\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(a, "--vehicle") == 0) {
+            vfile = val;
+        } else if (strcmp(a, "--effect") == 0) {
+            const char *eq = strchr(val, '=');
+            char name[64];
+            if (!eq || (size_t)(eq - val) >= sizeof name || parse_double(eq + 1, &x) != 0) {
+                fprintf(stderr, "tripwatt synth: --effect takes PARAM=VALUE (e.g. inertial_mass_kg=20)\n");
+                return EXIT_BAD_INPUT;
+            }
+            memcpy(name, val, (size_t)(eq - val));
+            name[eq - val] = '\0';
+            const vehicle_effect_info *e = vehicle_effect_find(name);
+            if (!e) {
+                fprintf(stderr, "tripwatt synth: unknown effect '%s' (model.md section 6 names)\n", name);
+                return EXIT_BAD_INPUT;
+            }
+            if (x < e->min || x > e->max) {
+                fprintf(stderr, "tripwatt synth: %s = %g is outside [%g, %g] %s\n", e->parameter, x,
+                        e->min, e->max, e->unit);
+                return EXIT_BAD_INPUT;
+            }
+            *(double *)((char *)&o.effects + e->offset) = x;
+            int w = snprintf(effects_text + eff_len, sizeof effects_text - eff_len, " %s=%g",
+                             e->parameter, x);
+            if (w > 0 && (size_t)w < sizeof effects_text - eff_len)
+                eff_len += (size_t)w;
+        } else if (strcmp(a, "--start") == 0) {
+            if (parse_double(val, &o.start_epoch_s) != 0 &&
+                tripio_parse_iso8601(val, strlen(val), &o.start_epoch_s) != TW_OK) {
+                fprintf(stderr, "tripwatt synth: --start takes ISO 8601 or epoch seconds\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else {
+            double *dst = strcmp(a, "--minutes") == 0        ? &o.minutes
+                          : strcmp(a, "--payload-kg") == 0   ? &o.payload_kg
+                          : strcmp(a, "--noise-a") == 0      ? &o.noise_a
+                          : strcmp(a, "--gps-jitter-m") == 0 ? &o.gps_jitter_m
+                          : strcmp(a, "--hilliness") == 0    ? &o.hilliness
+                          : strcmp(a, "--seed") == 0         ? &x
+                                                             : NULL;
+            if (!dst) {
+                fprintf(stderr, "tripwatt synth: unexpected argument '%s'\n", a);
+                return EXIT_BAD_INPUT;
+            }
+            if (parse_double(val, dst) != 0) {
+                fprintf(stderr, "tripwatt synth: %s needs a number\n", a);
+                return EXIT_BAD_INPUT;
+            }
+            if (dst == &x) {
+                if (x < 0 || x != floor(x) || x > 9007199254740992.0) {
+                    fprintf(stderr, "tripwatt synth: --seed needs a whole number >= 0\n");
+                    return EXIT_BAD_INPUT;
+                }
+                o.seed = (uint64_t)x;
+            }
+        }
+        i++;
+    }
+    vehicle *veh = malloc(sizeof *veh);
+    if (!veh)
+        return 1;
+    int rc = load_vehicle(vfile, veh);
+    if (rc) {
+        free(veh);
+        return rc;
+    }
+    trip_raw raw;
+    synth_truth truth;
+    tw_error err;
+    tw_error_clear(&err);
+    tw_status st = synth_generate(veh, &o, &raw, &truth, &err);
+    free(veh);
+    if (st) {
+        fprintf(stderr, "tripwatt synth: %s\n", err.message);
+        return st == TW_EINVAL ? EXIT_BAD_INPUT : 1;
+    }
+    char c0[256], c1[256], c2[600];
+    snprintf(c0, sizeof c0,
+             "tripwatt synth kind=%s minutes=%g seed=%llu payload_kg=%g noise_a=%g "
+             "gps_jitter_m=%g hilliness=%g",
+             o.kind == SYNTH_CITY ? "city" : "highway", o.minutes, (unsigned long long)o.seed,
+             o.payload_kg, o.noise_a, o.gps_jitter_m, o.hilliness);
+    snprintf(c1, sizeof c1,
+             "truth distance_km=%.4f duration_s=%.0f avg_speed_kmh=%.2f wh=%.3f "
+             "wh_per_km=%.4f base_wh_per_km=%.4f",
+             truth.distance_km, truth.duration_s, truth.avg_speed_kmh, truth.wh, truth.wh_per_km,
+             truth.base_wh_per_km);
+    snprintf(c2, sizeof c2, "hidden effects:%s", eff_len ? effects_text : " none");
+    const char *comments[] = {c0, c1, c2};
+    st = tripio_write_csv(&raw, comments, 3, stdout_sink, NULL);
+    trip_raw_free(&raw);
+    if (st || fflush(stdout) != 0) {
+        fprintf(stderr, "tripwatt synth: write error\n");
+        return 1;
+    }
+    return 0;
+}
+
+static int cmd_vehicle(int argc, char **argv)
+{
+    if (argc < 2 || strcmp(argv[1], "default") != 0) {
+        fprintf(stderr, "usage: tripwatt vehicle default\n");
+        return EXIT_BAD_INPUT;
+    }
+    vehicle *veh = malloc(sizeof *veh);
+    cJSON *o = NULL;
+    if (!veh)
+        return 1;
+    vehicle_default(veh);
+    int rc = vehicle_to_json(veh, &o) == TW_OK ? 0 : 1;
+    if (!rc)
+        print_json(o);
+    cJSON_Delete(o);
+    free(veh);
+    return rc;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2 || strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0 ||
+        strcmp(argv[1], "help") == 0) {
+        usage(argc < 2 ? stderr : stdout);
+        return argc < 2 ? EXIT_BAD_INPUT : 0;
+    }
+    const char *cmd = argv[1];
+    if (strcmp(cmd, "simulate") == 0)
+        return cmd_simulate(argc - 1, argv + 1);
+    if (strcmp(cmd, "sweep") == 0)
+        return cmd_sweep(argc - 1, argv + 1);
+    if (strcmp(cmd, "synth") == 0)
+        return cmd_synth(argc - 1, argv + 1);
+    if (strcmp(cmd, "vehicle") == 0)
+        return cmd_vehicle(argc - 1, argv + 1);
+    int rc = client_main(argc - 1, argv + 1);
+    if (rc >= 0)
+        return rc;
+    fprintf(stderr, "tripwatt: unknown command '%s'\n", cmd);
+    usage(stderr);
+    return EXIT_BAD_INPUT;
+}

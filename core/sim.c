@@ -1,0 +1,150 @@
+/*
+ * sim.c - the per-sample powertrain model of model.md section 3, with the
+ * effects of section 6. The hot path: one pass, no allocation, no state.
+ *
+ * Every effect enters so that at its baseline the arithmetic is bit-identical
+ * to the plain model: additive terms that could meet a -0.0 are guarded by a
+ * branch on the (loop-invariant) effect value; the others add an exact 0.0 to
+ * a positive quantity or multiply by an exact 1.0.
+ */
+#include "sim.h"
+
+#include <math.h>
+
+#define RAD_S_TO_RPM (30.0 / M_PI)
+#define ETA_MIN 0.05 /* model.md 3.7 clamp */
+#define ETA_MAX 0.99
+
+static inline double clamp_eta(double x)
+{
+    return x < ETA_MIN ? ETA_MIN : (x > ETA_MAX ? ETA_MAX : x);
+}
+
+tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out, tw_error *err)
+{
+    if (in->n == 0)
+        return tw_error_set(err, TW_EINVAL, 0, NULL, "no samples to simulate");
+    if (!(in->dt_s > 0.0))
+        return tw_error_set(err, TW_EINVAL, 0, NULL, "sample period %g s must be > 0", in->dt_s);
+    if (!out->p_bat_w || !in->speed_mps)
+        return tw_error_set(err, TW_EINVAL, 0, NULL, "speed and p_bat_w arrays are required");
+
+    const vehicle_effects *fx = &veh->effects;
+    const int midpoint = veh->discretization == SIM_MIDPOINT;
+    const double dt = in->dt_s;
+    const double m = veh->curb_mass_kg + in->payload_kg + fx->payload_delta_kg; /* kg */
+    const double m_acc = m + fx->inertial_mass_kg;                              /* kg */
+    const double mg = m * GRAVITY_MPS2;                                         /* N */
+    const double mg_crr = mg * (veh->rolling_resistance + fx->crr_delta);       /* N */
+    const double k_aero = 0.5 * veh->air_density *
+                          (veh->drag_coefficient * veh->frontal_area_m2 + fx->cda_delta_m2);
+    const double wind = fx->headwind_ms;                 /* m/s */
+    const double r_w = veh->wheel_radius_m;              /* m */
+    const double n_over_r = veh->sprocket_ratio / r_w;   /* 1/m */
+    const double eta_c = veh->chain_efficiency;
+    const double prop_k = 1.0 / (veh->sprocket_ratio * eta_c); /* tau_w -> tau_m, F >= 0 */
+    const double brake_k = eta_c / veh->sprocket_ratio;        /* tau_w -> tau_m, F < 0 */
+    const double tau_rmax = veh->regen_max_torque_nm * fx->regen_torque_scale; /* Nm */
+    const double n_r = veh->regen_base_speed_rpm;        /* rpm */
+    const double v_rmin = veh->regen_min_speed_kmh;      /* km/h */
+    const double tau_d = fx->drag_torque_nm;             /* Nm */
+    const double s_m = veh->motor_map_scale, s_inv = veh->inverter_map_scale;
+    const double p_aux = veh->aux_power_w;               /* W */
+    const double p_aux_delta = fx->aux_power_delta_w;    /* W */
+    const double r_dc = fx->dc_resistance_ohm;           /* Ohm */
+    const double v_nom = veh->nominal_voltage_v;         /* V */
+    const effmap *mm = &veh->motor_map, *im = &veh->inverter_map;
+    const double *speed = in->speed_mps, *slope = in->slope_rad, *volt = in->voltage_v;
+    const unsigned char *seg = in->seg_start;
+
+    for (size_t n = 0; n < in->n; n++) {
+        const double v = speed[n];
+        const int first = n == 0 || (seg && seg[n]);
+        const double v_prev = first ? v : speed[n - 1];
+        const double a = first ? 0.0 : (v - v_prev) / dt;        /* m/s^2 */
+        const double vv = midpoint ? 0.5 * (v + v_prev) : v;       /* m/s */
+        const double theta = slope ? slope[n] : 0.0;               /* rad */
+
+        const double f_slope = mg * sin(theta);
+        const double v_air = vv + wind;
+        const double f_aero = k_aero * v_air * fabs(v_air);
+        const double f_roll = mg_crr * cos(theta);
+        const double f_acc = m_acc * a;
+        const double f = f_slope + f_aero + f_roll + f_acc;       /* N */
+
+        const double tau_w = f * r_w;                              /* Nm */
+        const double omega = vv * n_over_r;                        /* rad/s */
+        const double rpm = omega * RAD_S_TO_RPM;
+        double tau_m = f >= 0.0 ? tau_w * prop_k : tau_w * brake_k;
+        if (tau_d != 0.0 && omega > 0.0)
+            tau_m += tau_d;
+        const double tau_req = tau_m;
+        double tau_lim = 0.0;
+        if (f < 0.0) {
+            tau_lim = rpm <= n_r ? tau_rmax : tau_rmax * n_r / rpm;
+            if (vv * 3.6 < v_rmin)
+                tau_lim = 0.0;
+            if (tau_m < -tau_lim)
+                tau_m = -tau_lim;
+        }
+        const double p_m = tau_m * omega;                          /* W */
+        const double abs_tau = fabs(tau_m);
+        const double eta_m = clamp_eta(s_m * effmap_lookup(mm, abs_tau, rpm));
+        const double eta_i = clamp_eta(s_inv * effmap_lookup(im, abs_tau, rpm));
+        const double p_m_loss = (1.0 - eta_m) * fabs(p_m) / eta_m;
+        const double p_inv_out = p_m + p_m_loss;
+        const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) / eta_i;
+        double p_bat = p_inv_out + p_inv_loss + p_aux;
+        if (r_dc != 0.0) {
+            const double vb = volt && volt[n] > 0.0 ? volt[n] : v_nom;
+            const double i_bat = p_bat / vb;
+            p_bat += r_dc * i_bat * i_bat;
+        }
+        if (p_aux_delta != 0.0)
+            p_bat += p_aux_delta;
+
+        out->p_bat_w[n] = p_bat;
+        if (out->accel_mps2) out->accel_mps2[n] = a;
+        if (out->f_slope_n) out->f_slope_n[n] = f_slope;
+        if (out->f_aero_n) out->f_aero_n[n] = f_aero;
+        if (out->f_roll_n) out->f_roll_n[n] = f_roll;
+        if (out->f_acc_n) out->f_acc_n[n] = f_acc;
+        if (out->f_total_n) out->f_total_n[n] = f;
+        if (out->wheel_torque_nm) out->wheel_torque_nm[n] = tau_w;
+        if (out->motor_rpm) out->motor_rpm[n] = rpm;
+        if (out->motor_torque_nm) out->motor_torque_nm[n] = tau_m;
+        if (out->regen_limit_nm) out->regen_limit_nm[n] = tau_lim;
+        if (out->brake_power_w) out->brake_power_w[n] = (tau_m - tau_req) * omega / eta_c;
+        if (out->eta_motor) out->eta_motor[n] = eta_m;
+        if (out->eta_inverter) out->eta_inverter[n] = eta_i;
+        if (out->p_motor_w) out->p_motor_w[n] = p_m;
+        if (out->p_motor_loss_w) out->p_motor_loss_w[n] = p_m_loss;
+        if (out->p_inv_loss_w) out->p_inv_loss_w[n] = p_inv_loss;
+    }
+    return TW_OK;
+}
+
+tw_status sim_constant_speed(const vehicle *veh, double payload_kg, double speed_kmh,
+                             sim_point *pt, tw_error *err)
+{
+    if (!(speed_kmh > 0.0) || !isfinite(speed_kmh))
+        return tw_error_set(err, TW_EINVAL, 0, "speed_kmh", "speed %g km/h must be > 0",
+                            speed_kmh);
+    double v[2] = {speed_kmh / 3.6, speed_kmh / 3.6};
+    double p[2], rpm[2], tau[2], em[2], ei[2];
+    sim_input in = {.n = 2, .dt_s = 1.0, .speed_mps = v,
+                    .payload_kg = isnan(payload_kg) ? veh->payload_kg : payload_kg};
+    sim_output out = {.p_bat_w = p, .motor_rpm = rpm, .motor_torque_nm = tau,
+                      .eta_motor = em, .eta_inverter = ei};
+    tw_status st = sim_run(veh, &in, &out, err);
+    if (st)
+        return st;
+    pt->speed_kmh = speed_kmh;
+    pt->p_bat_w = p[1];
+    pt->wh_per_km = p[1] / speed_kmh; /* W / (km/h) = Wh/km */
+    pt->motor_rpm = rpm[1];
+    pt->motor_torque_nm = tau[1];
+    pt->eta_motor = em[1];
+    pt->eta_inverter = ei[1];
+    return TW_OK;
+}
