@@ -19,10 +19,18 @@ static tw_status axis_init(effmap_axis *a, int n, const double *v, const char *n
     }
     a->n = n;
     memcpy(a->v, v, (size_t)n * sizeof *v);
-    double width = (v[n - 1] - v[0]) / EFFMAP_BUCKETS;
+    for (int i = 0; i + 1 < n; i++)
+        a->inv_dv[i] = 1.0 / (v[i + 1] - v[i]);
+    double min_step = v[1] - v[0];
+    for (int i = 1; i + 1 < n; i++)
+        if (v[i + 1] - v[i] < min_step)
+            min_step = v[i + 1] - v[i];
+    double want = ceil((v[n - 1] - v[0]) / min_step) + 1.0;
+    a->n_buckets = want < EFFMAP_BUCKETS ? (int)want : EFFMAP_BUCKETS;
+    double width = (v[n - 1] - v[0]) / a->n_buckets;
     a->bucket_inv_w = 1.0 / width;
     int i = 0;
-    for (int b = 0; b < EFFMAP_BUCKETS; b++) {
+    for (int b = 0; b < a->n_buckets; b++) {
         double start = v[0] + b * width;
         while (i < n - 2 && v[i + 1] <= start)
             i++;
@@ -95,6 +103,13 @@ tw_status effmap_init(effmap *m, int n_torque, const double *torque_nm, int n_sp
     return TW_OK;
 }
 
+int effmap_same_axes(const effmap *a, const effmap *b)
+{
+    return a->torque.n == b->torque.n && a->speed.n == b->speed.n &&
+           memcmp(a->torque.v, b->torque.v, (size_t)a->torque.n * sizeof(double)) == 0 &&
+           memcmp(a->speed.v, b->speed.v, (size_t)a->speed.n * sizeof(double)) == 0;
+}
+
 void effmap_smooth(effmap *m, double sigma_cells)
 {
     if (!(sigma_cells > 0.0))
@@ -138,9 +153,7 @@ void effmap_smooth(effmap *m, double sigma_cells)
 
 tw_status effmap_compare(const effmap *a, const effmap *b, effmap_diff *diff, tw_error *err)
 {
-    if (a->torque.n != b->torque.n || a->speed.n != b->speed.n ||
-        memcmp(a->torque.v, b->torque.v, (size_t)a->torque.n * sizeof(double)) != 0 ||
-        memcmp(a->speed.v, b->speed.v, (size_t)a->speed.n * sizeof(double)) != 0)
+    if (!effmap_same_axes(a, b))
         return tw_error_set(err, TW_EINVAL, 0, NULL, "the two maps have different axes");
     int n = 0;
     double sum = 0.0, sum2 = 0.0, max = 0.0;

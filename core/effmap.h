@@ -23,12 +23,15 @@
 #include "status.h"
 
 #define EFFMAP_MAX_AXIS 64    /* grid points per axis */
-#define EFFMAP_BUCKETS 128    /* index acceleration table per axis */
+#define EFFMAP_BUCKETS 1024   /* index acceleration table per axis (max) */
 
 typedef struct effmap_axis {
     int n;                              /* points, 2..EFFMAP_MAX_AXIS */
     double v[EFFMAP_MAX_AXIS];          /* ascending values (Nm or rpm) */
+    double inv_dv[EFFMAP_MAX_AXIS];     /* 1 / (v[i+1] - v[i]) */
     double bucket_inv_w;                /* 1 / bucket width (1/Nm or 1/rpm) */
+    int n_buckets;                      /* buckets used, <= EFFMAP_BUCKETS; narrow
+                                           enough that most hold <= 1 grid point */
     unsigned char bucket[EFFMAP_BUCKETS]; /* largest i with v[i] <= bucket start */
 } effmap_axis;
 
@@ -80,25 +83,37 @@ tw_status effmap_compare(const effmap *a, const effmap *b, effmap_diff *diff, tw
 
 /* ---- inline lookup ---------------------------------------------------- */
 
+/* Where a query falls in the grid: cell (i, j) and the fractions within it. */
+typedef struct effmap_pos {
+    int i, j;      /* torque and speed cell indices */
+    double ft, fs; /* fractions in [0, 1] */
+} effmap_pos;
+
+/* 1 if a and b have identical axes (one effmap_locate serves both). */
+int effmap_same_axes(const effmap *a, const effmap *b);
+
 /* Index i with v[i] <= x < v[i+1] (x already clamped into [v[0], v[n-1]]),
  * never n-1, and the fraction of x between v[i] and v[i+1]. */
-static inline int effmap__locate(const effmap_axis *a, double x, double *frac)
+static inline int effmap__locate_axis(const effmap_axis *a, double x, double *frac)
 {
     int b = (int)((x - a->v[0]) * a->bucket_inv_w);
-    if (b >= EFFMAP_BUCKETS)
-        b = EFFMAP_BUCKETS - 1;
+    if (b >= a->n_buckets)
+        b = a->n_buckets - 1;
     int i = a->bucket[b];
-    while (i < a->n - 2 && a->v[i + 1] <= x)
+    i += i < a->n - 2 && a->v[i + 1] <= x; /* at most one grid point per bucket: no branch */
+    while (i < a->n - 2 && a->v[i + 1] <= x) /* only for very uneven axes */
         i++;
-    *frac = (x - a->v[i]) / (a->v[i + 1] - a->v[i]);
+    *frac = (x - a->v[i]) * a->inv_dv[i];
     return i;
 }
 
-static inline double effmap_lookup(const effmap *m, double torque_nm, double speed_rpm)
+/* Locate (torque_nm, speed_rpm) in m's grid, clamping outside points (and
+ * NaN) to the border. OUT *p. */
+static inline void effmap_locate(const effmap *m, double torque_nm, double speed_rpm,
+                                 effmap_pos *p)
 {
     const effmap_axis *ta = &m->torque, *sa = &m->speed;
     double t = torque_nm, s = speed_rpm;
-    /* outside the grid (or NaN): clamp to the border */
     if (!(t >= ta->v[0]))
         t = ta->v[0];
     else if (t > ta->v[ta->n - 1])
@@ -107,18 +122,30 @@ static inline double effmap_lookup(const effmap *m, double torque_nm, double spe
         s = sa->v[0];
     else if (s > sa->v[sa->n - 1])
         s = sa->v[sa->n - 1];
-    double ft, fs;
-    int i = effmap__locate(ta, t, &ft);
-    int j = effmap__locate(sa, s, &fs);
-    const double *e = &m->eff[i * EFFMAP_MAX_AXIS + j];
+    p->i = effmap__locate_axis(ta, t, &p->ft);
+    p->j = effmap__locate_axis(sa, s, &p->fs);
+}
+
+/* Value at a located position: bilinear when the cell's four corners are
+ * defined, else the nearest defined grid point of the nearest corner. */
+static inline double effmap_value_at(const effmap *m, const effmap_pos *p)
+{
+    const double *e = &m->eff[p->i * EFFMAP_MAX_AXIS + p->j];
     double e00 = e[0], e01 = e[1], e10 = e[EFFMAP_MAX_AXIS], e11 = e[EFFMAP_MAX_AXIS + 1];
     if (e00 == e00 && e01 == e01 && e10 == e10 && e11 == e11) { /* all defined */
-        double lo = e00 + (e01 - e00) * fs;
-        double hi = e10 + (e11 - e10) * fs;
-        return lo + (hi - lo) * ft;
+        double lo = e00 + (e01 - e00) * p->fs;
+        double hi = e10 + (e11 - e10) * p->fs;
+        return lo + (hi - lo) * p->ft;
     }
-    int ni = i + (ft >= 0.5), nj = j + (fs >= 0.5);
+    int ni = p->i + (p->ft >= 0.5), nj = p->j + (p->fs >= 0.5);
     return m->nearest[ni * EFFMAP_MAX_AXIS + nj];
+}
+
+static inline double effmap_lookup(const effmap *m, double torque_nm, double speed_rpm)
+{
+    effmap_pos p;
+    effmap_locate(m, torque_nm, speed_rpm, &p);
+    return effmap_value_at(m, &p);
 }
 
 #endif /* TW_EFFMAP_H */

@@ -14,10 +14,12 @@
 #define RAD_S_TO_RPM (30.0 / M_PI)
 #define ETA_MIN 0.05 /* model.md 3.7 clamp */
 #define ETA_MAX 0.99
+#define SIM_BLOCK 256 /* samples per block of the two-pass loop */
 
 static inline double clamp_eta(double x)
 {
-    return x < ETA_MIN ? ETA_MIN : (x > ETA_MAX ? ETA_MAX : x);
+    x = x < ETA_MIN ? ETA_MIN : x; /* compiles to maxsd/minsd */
+    return x > ETA_MAX ? ETA_MAX : x;
 }
 
 tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out, tw_error *err)
@@ -46,6 +48,7 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
     const double brake_k = eta_c / veh->sprocket_ratio;        /* tau_w -> tau_m, F < 0 */
     const double tau_rmax = veh->regen_max_torque_nm * fx->regen_torque_scale; /* Nm */
     const double n_r = veh->regen_base_speed_rpm;        /* rpm */
+    const double tau_rmax_nr = tau_rmax * n_r;           /* Nm rpm, constant power */
     const double v_rmin = veh->regen_min_speed_kmh;      /* km/h */
     const double tau_d = fx->drag_torque_nm;             /* Nm */
     const double s_m = veh->motor_map_scale, s_inv = veh->inverter_map_scale;
@@ -54,72 +57,99 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
     const double r_dc = fx->dc_resistance_ohm;           /* Ohm */
     const double v_nom = veh->nominal_voltage_v;         /* V */
     const effmap *mm = &veh->motor_map, *im = &veh->inverter_map;
+    const int shared_axes = effmap_same_axes(mm, im); /* one grid search serves both */
+    const double inv_dt = 1.0 / dt;
     const double *speed = in->speed_mps, *slope = in->slope_rad, *volt = in->voltage_v;
     const unsigned char *seg = in->seg_start;
 
-    for (size_t n = 0; n < in->n; n++) {
-        const double v = speed[n];
-        const int first = n == 0 || (seg && seg[n]);
-        const double v_prev = first ? v : speed[n - 1];
-        const double a = first ? 0.0 : (v - v_prev) / dt;        /* m/s^2 */
-        const double vv = midpoint ? 0.5 * (v + v_prev) : v;       /* m/s */
-        const double theta = slope ? slope[n] : 0.0;               /* rad */
+    /* Two passes over blocks of SIM_BLOCK samples (stack buffers, no heap):
+     * mechanics first, then efficiencies and power flow. Splitting the long
+     * per-sample dependency chain lets the CPU overlap independent samples. */
+    double b_tau[SIM_BLOCK], b_rpm[SIM_BLOCK], b_omega[SIM_BLOCK];
+    for (size_t base = 0; base < in->n; base += SIM_BLOCK) {
+        const size_t len = in->n - base < SIM_BLOCK ? in->n - base : SIM_BLOCK;
 
-        const double f_slope = mg * sin(theta);
-        const double v_air = vv + wind;
-        const double f_aero = k_aero * v_air * fabs(v_air);
-        const double f_roll = mg_crr * cos(theta);
-        const double f_acc = m_acc * a;
-        const double f = f_slope + f_aero + f_roll + f_acc;       /* N */
+        /* pass 1: forces (3.1-3.2), torque and speed (3.3-3.4), drivetrain
+         * drag, regeneration limit (3.5) */
+        for (size_t k = 0; k < len; k++) {
+            const size_t n = base + k;
+            const double v = speed[n];
+            const int first = n == 0 || (seg && seg[n]);
+            const double v_prev = first ? v : speed[n - 1];
+            const double a = first ? 0.0 : (v - v_prev) * inv_dt;    /* m/s^2 */
+            const double vv = midpoint ? 0.5 * (v + v_prev) : v;       /* m/s */
+            const double theta = slope ? slope[n] : 0.0;               /* rad */
 
-        const double tau_w = f * r_w;                              /* Nm */
-        const double omega = vv * n_over_r;                        /* rad/s */
-        const double rpm = omega * RAD_S_TO_RPM;
-        double tau_m = f >= 0.0 ? tau_w * prop_k : tau_w * brake_k;
-        if (tau_d != 0.0 && omega > 0.0)
-            tau_m += tau_d;
-        const double tau_req = tau_m;
-        double tau_lim = 0.0;
-        if (f < 0.0) {
-            tau_lim = rpm <= n_r ? tau_rmax : tau_rmax * n_r / rpm;
-            if (vv * 3.6 < v_rmin)
-                tau_lim = 0.0;
-            if (tau_m < -tau_lim)
-                tau_m = -tau_lim;
+            const double f_slope = mg * sin(theta);
+            const double v_air = vv + wind;
+            const double f_aero = k_aero * v_air * fabs(v_air);
+            const double f_roll = mg_crr * cos(theta);
+            const double f_acc = m_acc * a;
+            const double f = f_slope + f_aero + f_roll + f_acc;       /* N */
+
+            const double tau_w = f * r_w;                              /* Nm */
+            const double omega = vv * n_over_r;                        /* rad/s */
+            const double rpm = omega * RAD_S_TO_RPM;
+            double tau_m = f >= 0.0 ? tau_w * prop_k : tau_w * brake_k;
+            if (tau_d != 0.0 && omega > 0.0)
+                tau_m += tau_d;
+            const double tau_req = tau_m;
+            double tau_lim = 0.0;
+            if (f < 0.0) {
+                tau_lim = rpm <= n_r ? tau_rmax : tau_rmax_nr / rpm;
+                if (vv * 3.6 < v_rmin)
+                    tau_lim = 0.0;
+                if (tau_m < -tau_lim)
+                    tau_m = -tau_lim;
+            }
+            b_tau[k] = tau_m;
+            b_rpm[k] = rpm;
+            b_omega[k] = omega;
+            if (out->accel_mps2) out->accel_mps2[n] = a;
+            if (out->f_slope_n) out->f_slope_n[n] = f_slope;
+            if (out->f_aero_n) out->f_aero_n[n] = f_aero;
+            if (out->f_roll_n) out->f_roll_n[n] = f_roll;
+            if (out->f_acc_n) out->f_acc_n[n] = f_acc;
+            if (out->f_total_n) out->f_total_n[n] = f;
+            if (out->wheel_torque_nm) out->wheel_torque_nm[n] = tau_w;
+            if (out->motor_rpm) out->motor_rpm[n] = rpm;
+            if (out->motor_torque_nm) out->motor_torque_nm[n] = tau_m;
+            if (out->regen_limit_nm) out->regen_limit_nm[n] = tau_lim;
+            if (out->brake_power_w) out->brake_power_w[n] = (tau_m - tau_req) * omega / eta_c;
         }
-        const double p_m = tau_m * omega;                          /* W */
-        const double abs_tau = fabs(tau_m);
-        const double eta_m = clamp_eta(s_m * effmap_lookup(mm, abs_tau, rpm));
-        const double eta_i = clamp_eta(s_inv * effmap_lookup(im, abs_tau, rpm));
-        const double p_m_loss = (1.0 - eta_m) * fabs(p_m) / eta_m;
-        const double p_inv_out = p_m + p_m_loss;
-        const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) / eta_i;
-        double p_bat = p_inv_out + p_inv_loss + p_aux;
-        if (r_dc != 0.0) {
-            const double vb = volt && volt[n] > 0.0 ? volt[n] : v_nom;
-            const double i_bat = p_bat / vb;
-            p_bat += r_dc * i_bat * i_bat;
-        }
-        if (p_aux_delta != 0.0)
-            p_bat += p_aux_delta;
 
-        out->p_bat_w[n] = p_bat;
-        if (out->accel_mps2) out->accel_mps2[n] = a;
-        if (out->f_slope_n) out->f_slope_n[n] = f_slope;
-        if (out->f_aero_n) out->f_aero_n[n] = f_aero;
-        if (out->f_roll_n) out->f_roll_n[n] = f_roll;
-        if (out->f_acc_n) out->f_acc_n[n] = f_acc;
-        if (out->f_total_n) out->f_total_n[n] = f;
-        if (out->wheel_torque_nm) out->wheel_torque_nm[n] = tau_w;
-        if (out->motor_rpm) out->motor_rpm[n] = rpm;
-        if (out->motor_torque_nm) out->motor_torque_nm[n] = tau_m;
-        if (out->regen_limit_nm) out->regen_limit_nm[n] = tau_lim;
-        if (out->brake_power_w) out->brake_power_w[n] = (tau_m - tau_req) * omega / eta_c;
-        if (out->eta_motor) out->eta_motor[n] = eta_m;
-        if (out->eta_inverter) out->eta_inverter[n] = eta_i;
-        if (out->p_motor_w) out->p_motor_w[n] = p_m;
-        if (out->p_motor_loss_w) out->p_motor_loss_w[n] = p_m_loss;
-        if (out->p_inv_loss_w) out->p_inv_loss_w[n] = p_inv_loss;
+        /* pass 2: efficiencies (3.7), power flow (3.8), battery effects (6) */
+        for (size_t k = 0; k < len; k++) {
+            const size_t n = base + k;
+            const double tau_m = b_tau[k], rpm = b_rpm[k];
+            const double p_m = tau_m * b_omega[k];                    /* W */
+            const double abs_tau = fabs(tau_m);
+            effmap_pos pos;
+            effmap_locate(mm, abs_tau, rpm, &pos);
+            const double e_m = effmap_value_at(mm, &pos);
+            if (!shared_axes)
+                effmap_locate(im, abs_tau, rpm, &pos);
+            const double e_i = effmap_value_at(im, &pos);
+            const double eta_m = clamp_eta(s_m * e_m);
+            const double eta_i = clamp_eta(s_inv * e_i);
+            const double p_m_loss = (1.0 - eta_m) * fabs(p_m) / eta_m;
+            const double p_inv_out = p_m + p_m_loss;
+            const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) / eta_i;
+            double p_bat = p_inv_out + p_inv_loss + p_aux;
+            if (r_dc != 0.0) {
+                const double vb = volt && volt[n] > 0.0 ? volt[n] : v_nom;
+                const double i_bat = p_bat / vb;
+                p_bat += r_dc * i_bat * i_bat;
+            }
+            if (p_aux_delta != 0.0)
+                p_bat += p_aux_delta;
+            out->p_bat_w[n] = p_bat;
+            if (out->eta_motor) out->eta_motor[n] = eta_m;
+            if (out->eta_inverter) out->eta_inverter[n] = eta_i;
+            if (out->p_motor_w) out->p_motor_w[n] = p_m;
+            if (out->p_motor_loss_w) out->p_motor_loss_w[n] = p_m_loss;
+            if (out->p_inv_loss_w) out->p_inv_loss_w[n] = p_inv_loss;
+        }
     }
     return TW_OK;
 }

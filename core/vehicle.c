@@ -486,9 +486,9 @@ tw_status vehicle_from_json(vehicle *v, const cJSON *obj, tw_error *err)
 
 tw_status vehicle_from_json_text(vehicle *v, const char *text, size_t len, tw_error *err)
 {
-    cJSON *root = cJSON_ParseWithLength(text, len);
+    const char *at = NULL; /* per call: cJSON_GetErrorPtr is process-global */
+    cJSON *root = cJSON_ParseWithLengthOpts(text, len, &at, 0);
     if (!root) {
-        const char *at = cJSON_GetErrorPtr();
         long line = 1;
         if (at && at >= text && at <= text + len)
             for (const char *c = text; c < at; c++)
