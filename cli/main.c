@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "client.h"
+#include "commands.h"
 #include "metrics.h"
 #include "pipeline.h"
 #include "sim.h"
@@ -556,6 +557,8 @@ int main(int argc, char **argv)
         return cmd_synth(argc - 1, argv + 1);
     if (strcmp(cmd, "vehicle") == 0)
         return cmd_vehicle(argc - 1, argv + 1);
+    if (strcmp(cmd, "drive-map") == 0)
+        return cmd_drive_map(argc - 1, argv + 1);
     int rc = client_main(argc - 1, argv + 1);
     if (rc >= 0)
         return rc;

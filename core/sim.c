@@ -58,6 +58,7 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
     const double v_nom = veh->nominal_voltage_v;         /* V */
     const effmap *mm = &veh->motor_map, *im = &veh->inverter_map;
     const int shared_axes = effmap_same_axes(mm, im); /* one grid search serves both */
+    const effmap *dm = veh->has_drive_map ? &veh->drive_map : NULL;
     const double inv_dt = 1.0 / dt;
     const double *speed = in->speed_mps, *slope = in->slope_rad, *volt = in->voltage_v;
     const unsigned char *seg = in->seg_start;
@@ -125,13 +126,19 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
             const double p_m = tau_m * b_omega[k];                    /* W */
             const double abs_tau = fabs(tau_m);
             effmap_pos pos;
-            effmap_locate(mm, abs_tau, rpm, &pos);
-            const double e_m = effmap_value_at(mm, &pos);
-            if (!shared_axes)
-                effmap_locate(im, abs_tau, rpm, &pos);
-            const double e_i = effmap_value_at(im, &pos);
-            const double eta_m = clamp_eta(s_m * e_m);
-            const double eta_i = clamp_eta(s_inv * e_i);
+            double eta_m, eta_i;
+            if (dm) { /* combined drive map: all electric losses in one */
+                eta_m = clamp_eta(s_m * effmap_lookup(dm, abs_tau, rpm));
+                eta_i = 1.0;
+            } else {
+                effmap_locate(mm, abs_tau, rpm, &pos);
+                const double e_m = effmap_value_at(mm, &pos);
+                if (!shared_axes)
+                    effmap_locate(im, abs_tau, rpm, &pos);
+                const double e_i = effmap_value_at(im, &pos);
+                eta_m = clamp_eta(s_m * e_m);
+                eta_i = clamp_eta(s_inv * e_i);
+            }
             const double p_m_loss = (1.0 - eta_m) * fabs(p_m) / eta_m;
             const double p_inv_out = p_m + p_m_loss;
             const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) / eta_i;

@@ -457,6 +457,11 @@ tw_status vehicle_from_json(vehicle *v, const cJSON *obj, tw_error *err)
             st = effmap_from_json(&v->motor_map_raw, it, "motor_map", err);
         else if (strcmp(key, "inverter_map") == 0)
             st = effmap_from_json(&v->inverter_map_raw, it, "inverter_map", err);
+        else if (strcmp(key, "drive_map") == 0) {
+            v->has_drive_map = !cJSON_IsNull(it);
+            if (v->has_drive_map)
+                st = effmap_from_json(&v->drive_map, it, "drive_map", err);
+        }
         else if (strcmp(key, "effects") == 0)
             st = effects_from_json(&v->effects, it, err);
         else if (strcmp(key, "preprocess") == 0)
@@ -520,6 +525,11 @@ tw_status vehicle_to_json(const vehicle *v, cJSON **out)
     if (effmap_to_json(&v->inverter_map_raw, &map))
         goto fail_delete;
     cJSON_AddItemToObject(o, "inverter_map", map);
+    if (v->has_drive_map) {
+        if (effmap_to_json(&v->drive_map, &map))
+            goto fail_delete;
+        cJSON_AddItemToObject(o, "drive_map", map);
+    }
     cJSON *eff = cJSON_AddObjectToObject(o, "effects");
     if (!eff)
         goto fail_delete;

@@ -2,7 +2,7 @@
  * vehicle.h - the vehicle profile (model.md section 2), its effects (section 6),
  * pre-processing settings (section 4) and JSON form (interfaces.md section 2).
  *
- * A vehicle is plain data (about 270 KB with its four maps): allocate it on
+ * A vehicle is plain data (about 340 KB with its five maps): allocate it on
  * the heap, copy it with `=`, share it read-only between threads.
  */
 #ifndef TW_VEHICLE_H
@@ -73,6 +73,11 @@ typedef struct vehicle {
     effmap inverter_map;         /* eta_inv(|tau_m| Nm, rpm), smoothed */
     effmap motor_map_raw;        /* as given (what vehicle_to_json writes) */
     effmap inverter_map_raw;
+    /* Combined electric-drive map (motor and inverter together, e.g. estimated
+     * on the road, paper 001): when has_drive_map, the simulator uses
+     * eta_m = clamp(drive_map) and eta_inv = 1 in place of the two maps. */
+    int has_drive_map;
+    effmap drive_map;            /* eta_drive(|tau_m| Nm, rpm) */
 
     vehicle_effects effects;
     preprocess_settings preprocess;
