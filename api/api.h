@@ -78,6 +78,10 @@ void api_call_finish(api_call *c, api_response *res);
 /* The decided response of api_call_decided (for answering early). OUT *res. */
 void api_call_take_response(api_call *c, api_response *res);
 
+/* The decided response, borrowed (valid until it is taken or the call is
+ * freed); NULL when none is decided yet. */
+const api_response *api_call_peek(const api_call *c);
+
 /* Route index of the call for statistics (api_stats), or API_STATS_NO_ROUTE. */
 int api_call_route(const api_call *c);
 

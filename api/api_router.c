@@ -287,6 +287,11 @@ void api_call_body(api_call *c, const char *data, size_t len)
     }
 }
 
+const api_response *api_call_peek(const api_call *c)
+{
+    return c->decided ? &c->res : NULL;
+}
+
 void api_call_take_response(api_call *c, api_response *res)
 {
     *res = c->res;

@@ -15,6 +15,8 @@
 
 #include "srv_log.h"
 
+#define SRV_HTTP_DISCARD_MIN ((size_t)64 << 20) /* bytes, see discard_max */
+
 struct srv_http {
     struct MHD_Daemon *d;
     api_app *app;
@@ -32,6 +34,7 @@ typedef struct srv_request {
     api_call *call;
     int status;            /* sent status, 0 before */
     size_t discarded;      /* body bytes ignored after the answer was decided */
+    int tried_early;       /* tried to answer before the end of the body */
     char method[16];
     char path[256];
 } srv_request;
@@ -51,12 +54,21 @@ static const char *srv_http_lookup(void *conn, api_lookup_kind kind, const char 
                                        key);
 }
 
+/* Queue a copy of res, leaving res as it is (an early answer that
+ * libmicrohttpd may refuse in the middle of a body). */
+static enum MHD_Result srv_http_send_copy(struct MHD_Connection *conn, srv_request *r,
+                                          const api_response *res);
+
 /* Send res (its body is handed to libmicrohttpd). */
 static enum MHD_Result srv_http_send(struct MHD_Connection *conn, srv_request *r,
                                      api_response *res)
 {
     struct MHD_Response *mr;
     char rid[32];
+    if (res->status <= 0) { /* a response already sent or lost: nothing to say */
+        api_response_cleanup(res);
+        return MHD_NO;
+    }
     if (res->body && res->len) {
         mr = MHD_create_response_from_buffer(res->len, res->body, MHD_RESPMEM_MUST_FREE);
         if (mr)
@@ -83,6 +95,20 @@ static enum MHD_Result srv_http_send(struct MHD_Connection *conn, srv_request *r
     MHD_destroy_response(mr);
     api_response_cleanup(res);
     return ok;
+}
+
+static enum MHD_Result srv_http_send_copy(struct MHD_Connection *conn, srv_request *r,
+                                          const api_response *res)
+{
+    api_response copy = *res;
+    copy.body = NULL;
+    if (res->len) {
+        copy.body = malloc(res->len);
+        if (!copy.body)
+            return MHD_NO;
+        memcpy(copy.body, res->body, res->len);
+    }
+    return srv_http_send(conn, r, &copy);
 }
 
 static enum MHD_Result srv_http_access(void *cls, struct MHD_Connection *conn, const char *url,
@@ -120,13 +146,20 @@ static enum MHD_Result srv_http_access(void *cls, struct MHD_Connection *conn, c
     if (*upload_data_size) {
         size_t n = *upload_data_size;
         *upload_data_size = 0;
+        if (!api_call_decided(r->call))
+            api_call_body(r->call, upload_data, n);
         if (api_call_decided(r->call)) {
-            /* too large or malformed while streaming: ignore the rest, and
-             * drop a client that keeps sending far past the limit */
+            /* too large or malformed while streaming: answer now when
+             * libmicrohttpd lets us, else ignore the rest and answer at the
+             * end; drop a client that keeps sending far past the limit */
+            if (!r->tried_early) {
+                r->tried_early = 1;
+                if (srv_http_send_copy(conn, r, api_call_peek(r->call)) == MHD_YES)
+                    return MHD_YES;
+            }
             r->discarded += n;
             return r->discarded > h->discard_max ? MHD_NO : MHD_YES;
         }
-        api_call_body(r->call, upload_data, n);
         return MHD_YES;
     }
     api_call_finish(r->call, &res);
@@ -192,7 +225,11 @@ tw_status srv_http_start(const srv_config *cfg, api_app *app, api_stats *stats, 
     }
     h->app = app;
     h->stats = stats;
-    h->discard_max = cfg->max_upload_bytes;
+    /* libmicrohttpd takes no response in the middle of a body: a rejected
+     * upload is read and dropped (no memory held) up to this many bytes more,
+     * then the connection is closed without an answer */
+    h->discard_max = cfg->max_upload_bytes * 4 > SRV_HTTP_DISCARD_MIN ? cfg->max_upload_bytes * 4
+                                                                      : SRV_HTTP_DISCARD_MIN;
     unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL | MHD_USE_ERROR_LOG | MHD_USE_ITC;
     if (ai->ai_family == AF_INET6)
         flags |= MHD_USE_IPv6;
