@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "analysis.h"
 #include "client.h"
 #include "commands.h"
 #include "metrics.h"
@@ -34,6 +35,9 @@ static void usage(FILE *f)
           "        [--effect PARAM=VALUE]... [--noise-a A] [--gps-jitter-m M]\n"
           "        [--start ISO8601|EPOCH] [--hilliness H]\n"
           "  vehicle default\n"
+          "  sensitivity FILE [--params a,b] [--delta 0.1] [--vehicle F] [--json]\n"
+          "  scenarios TRIP... [--scenarios hilly,passenger,low_drag,gravel] [--json]\n"
+          "  drive-map estimate --vehicle F TRIP... [--holdout TRIP...] [--json]\n"
           "daemon client (--server URL or TRIPWATT_SERVER):\n"
           "  upload FILE [--vehicle ID] [--payload-kg KG], trips, trip ID,\n"
           "  series ID [--csv], job ID [--wait], fleet\n",
@@ -360,30 +364,20 @@ static int cmd_sweep(int argc, char **argv)
             rc = EXIT_BAD_INPUT;
             goto out_free;
         }
-        sim_point pt;
         tw_error err;
         tw_error_clear(&err);
-        if (sim_constant_speed(veh, payload, s, &pt, &err) != TW_OK) {
+        if (analysis_sweep_json(veh, payload, &s, 1, rows, &err) != TW_OK) {
             fprintf(stderr, "tripwatt sweep: %s\n", err.message);
             rc = EXIT_BAD_INPUT;
             goto out_free;
         }
-        if (json) {
-            cJSON *row = cJSON_CreateObject();
-            if (!row || !cJSON_AddItemToArray(rows, row) ||
-                !cJSON_AddNumberToObject(row, "speed_kmh", pt.speed_kmh) ||
-                !cJSON_AddNumberToObject(row, "wh_per_km", pt.wh_per_km) ||
-                !cJSON_AddNumberToObject(row, "motor_rpm", pt.motor_rpm) ||
-                !cJSON_AddNumberToObject(row, "motor_torque_nm", pt.motor_torque_nm) ||
-                !cJSON_AddNumberToObject(row, "eta_motor", pt.eta_motor) ||
-                !cJSON_AddNumberToObject(row, "eta_inverter", pt.eta_inverter) ||
-                !cJSON_AddNumberToObject(row, "p_bat_w", pt.p_bat_w)) {
-                rc = 1;
-                goto out_free;
-            }
-        } else {
-            printf("%10.1f %10.3f %10.1f %10.3f %8.4f %8.4f\n", pt.speed_kmh, pt.wh_per_km,
-                   pt.motor_rpm, pt.motor_torque_nm, pt.eta_motor, pt.eta_inverter);
+        if (!json) {
+            cJSON *row = cJSON_GetArrayItem(rows, cJSON_GetArraySize(rows) - 1);
+#define ROWF(k) cJSON_GetObjectItemCaseSensitive(row, k)->valuedouble
+            printf("%10.1f %10.3f %10.1f %10.3f %8.4f %8.4f\n", ROWF("speed_kmh"),
+                   ROWF("wh_per_km"), ROWF("motor_rpm"), ROWF("motor_torque_nm"),
+                   ROWF("eta_motor"), ROWF("eta_inverter"));
+#undef ROWF
         }
         p = *end ? end + 1 : end;
     }
@@ -522,6 +516,199 @@ static int cmd_synth(int argc, char **argv)
     return 0;
 }
 
+/* Split "a,b,c" into at most max names (pointers into a copy, OUT). */
+static size_t split_names(char *list, const char **names, size_t max)
+{
+    size_t n = 0;
+    for (char *p = list; *p && n < max;) {
+        char *comma = strchr(p, ',');
+        if (comma)
+            *comma = '\0';
+        if (*p)
+            names[n++] = p;
+        if (!comma)
+            break;
+        p = comma + 1;
+    }
+    return n;
+}
+
+static int cmd_sensitivity(int argc, char **argv)
+{
+    const char *file = NULL, *vfile = NULL;
+    char plist[512] = "";
+    double delta = 0.1, payload = NAN;
+    int json = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--vehicle") == 0 && i + 1 < argc)
+            vfile = argv[++i];
+        else if (strcmp(argv[i], "--params") == 0 && i + 1 < argc)
+            snprintf(plist, sizeof plist, "%s", argv[++i]);
+        else if (strcmp(argv[i], "--delta") == 0 && i + 1 < argc) {
+            if (parse_double(argv[++i], &delta) != 0) {
+                fprintf(stderr, "tripwatt sensitivity: --delta needs a number\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
+            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+                fprintf(stderr, "tripwatt sensitivity: --payload-kg needs a number >= 0\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(argv[i], "--json") == 0)
+            json = 1;
+        else if (!file && (argv[i][0] != '-' || strcmp(argv[i], "-") == 0))
+            file = argv[i];
+        else {
+            fprintf(stderr, "tripwatt sensitivity: unexpected argument '%s'\n", argv[i]);
+            return EXIT_BAD_INPUT;
+        }
+    }
+    if (!file) {
+        fprintf(stderr, "usage: tripwatt sensitivity FILE [--params a,b] [--delta 0.1] "
+                        "[--vehicle F] [--payload-kg KG] [--json]\n");
+        return EXIT_BAD_INPUT;
+    }
+    static const char *const defaults[] = ANALYSIS_DEFAULT_PARAMS;
+    const char *names[32];
+    size_t n = plist[0] ? split_names(plist, names, 32) : 0;
+    if (!n) {
+        memcpy(names, defaults, sizeof defaults);
+        n = ANALYSIS_N_DEFAULT_PARAMS;
+    }
+    int rc = 1;
+    vehicle *veh = malloc(sizeof *veh);
+    sensitivity_row *rows = calloc(n, sizeof *rows);
+    trip_raw raw;
+    trip_meta meta = {.payload_kg = NAN};
+    trip_raw_init(&raw);
+    if (!veh || !rows)
+        goto out_free;
+    if ((rc = load_vehicle(vfile, veh)) != 0 || (rc = load_trip(file, &raw, &meta)) != 0)
+        goto out_free;
+    tw_error err;
+    tw_error_clear(&err);
+    if (analysis_sensitivity(veh, &raw, isnan(payload) ? meta.payload_kg : payload, names, n,
+                             delta, rows, &err) != TW_OK) {
+        rc = bad_input(file, &err);
+        goto out_free;
+    }
+    analysis_sensitivity_sort(rows, n);
+    if (json) {
+        cJSON *o = cJSON_CreateObject();
+        cJSON *arr = o ? cJSON_AddArrayToObject(o, "rows") : NULL;
+        rc = !arr || analysis_sensitivity_json(file, rows, n, arr) != TW_OK;
+        if (!rc)
+            print_json(o);
+        cJSON_Delete(o);
+        goto out_free;
+    }
+    printf("baseline %.3f Wh/km (%s), one at a time at -/+%g %%\n", rows[0].baseline_wh_per_km,
+           file, delta * 100.0);
+    printf("%-22s %12s %12s %12s %12s\n", "parameter", "low value", "dWh/km", "high value",
+           "dWh/km");
+    for (size_t i = 0; i < n; i++)
+        printf("%-22s %12.5g %+12.3f %12.5g %+12.3f\n", rows[i].parameter, rows[i].low.value,
+               rows[i].low.delta_wh_per_km, rows[i].high.value, rows[i].high.delta_wh_per_km);
+    rc = 0;
+out_free:
+    trip_raw_free(&raw);
+    free(rows);
+    free(veh);
+    return rc;
+}
+
+static int cmd_scenarios(int argc, char **argv)
+{
+    const char *vfile = NULL, *files[64];
+    char slist[512] = "hilly,passenger,low_drag,gravel";
+    size_t n_files = 0;
+    double payload = NAN;
+    int json = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--vehicle") == 0 && i + 1 < argc)
+            vfile = argv[++i];
+        else if (strcmp(argv[i], "--scenarios") == 0 && i + 1 < argc)
+            snprintf(slist, sizeof slist, "%s", argv[++i]);
+        else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
+            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+                fprintf(stderr, "tripwatt scenarios: --payload-kg needs a number >= 0\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(argv[i], "--json") == 0)
+            json = 1;
+        else if (argv[i][0] != '-' && n_files < 64)
+            files[n_files++] = argv[i];
+        else {
+            fprintf(stderr, "tripwatt scenarios: unexpected argument '%s'\n", argv[i]);
+            return EXIT_BAD_INPUT;
+        }
+    }
+    if (!n_files) {
+        fprintf(stderr, "usage: tripwatt scenarios TRIP.csv... [--scenarios hilly,passenger,"
+                        "low_drag,gravel] [--vehicle F] [--payload-kg KG] [--json]\n");
+        return EXIT_BAD_INPUT;
+    }
+    const char *names[16];
+    size_t n_sc = split_names(slist, names, 16);
+    scenario sc[16];
+    for (size_t s = 0; s < n_sc; s++)
+        if (analysis_scenario_builtin(names[s], &sc[s]) != TW_OK) {
+            fprintf(stderr, "tripwatt scenarios: unknown scenario '%s' (hilly, passenger, "
+                            "low_drag, gravel)\n", names[s]);
+            return EXIT_BAD_INPUT;
+        }
+    int rc = 1;
+    vehicle *veh = malloc(sizeof *veh);
+    cJSON *o = cJSON_CreateObject();
+    cJSON *arr = o ? cJSON_AddArrayToObject(o, "rows") : NULL;
+    pipeline_result res;
+    pipeline_result_init(&res);
+    if (!veh || !arr)
+        goto out_free;
+    if ((rc = load_vehicle(vfile, veh)) != 0)
+        goto out_free;
+    if (!json)
+        printf("%-24s %-12s %12s %12s %12s %9s\n", "trip", "scenario", "base Wh/km", "Wh/km",
+               "dWh/km", "d%");
+    for (size_t f = 0; f < n_files; f++) {
+        trip_raw raw;
+        trip_meta meta = {.payload_kg = NAN};
+        trip_raw_init(&raw);
+        tw_error err;
+        tw_error_clear(&err);
+        rc = load_trip(files[f], &raw, &meta);
+        double pl = isnan(payload) ? meta.payload_kg : payload;
+        if (!rc && pipeline_run(&raw, veh, pl, &res, &err) != TW_OK)
+            rc = bad_input(files[f], &err);
+        trip_raw_free(&raw);
+        if (rc)
+            goto out_free;
+        for (size_t s = 0; s < n_sc; s++) {
+            scenario_row row;
+            if (analysis_scenario_run(veh, &res.ch, pl, &sc[s], &row, &err) != TW_OK) {
+                rc = bad_input(files[f], &err);
+                goto out_free;
+            }
+            if (analysis_scenario_json(files[f], &row, arr) != TW_OK) {
+                rc = 1;
+                goto out_free;
+            }
+            if (!json)
+                printf("%-24s %-12s %12.3f %12.3f %+12.3f %+8.1f%%\n", files[f], row.scenario,
+                       row.baseline_wh_per_km, row.wh_per_km, row.delta_wh_per_km,
+                       row.delta_pct);
+        }
+    }
+    if (json)
+        print_json(o);
+    rc = 0;
+out_free:
+    pipeline_result_free(&res);
+    cJSON_Delete(o);
+    free(veh);
+    return rc;
+}
+
 static int cmd_vehicle(int argc, char **argv)
 {
     if (argc < 2 || strcmp(argv[1], "default") != 0) {
@@ -541,6 +728,16 @@ static int cmd_vehicle(int argc, char **argv)
     return rc;
 }
 
+/* 1 when the arguments ask for the daemon (--server URL): the client
+ * commands then handle analyses that also exist offline. */
+static int client_wants(int argc, char **argv)
+{
+    for (int i = 1; i < argc; i++)
+        if (strcmp(argv[i], "--server") == 0)
+            return 1;
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc < 2 || strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0 ||
@@ -557,6 +754,10 @@ int main(int argc, char **argv)
         return cmd_synth(argc - 1, argv + 1);
     if (strcmp(cmd, "vehicle") == 0)
         return cmd_vehicle(argc - 1, argv + 1);
+    if (strcmp(cmd, "sensitivity") == 0 && !client_wants(argc - 1, argv + 1))
+        return cmd_sensitivity(argc - 1, argv + 1);
+    if (strcmp(cmd, "scenarios") == 0 && !client_wants(argc - 1, argv + 1))
+        return cmd_scenarios(argc - 1, argv + 1);
     if (strcmp(cmd, "drive-map") == 0)
         return cmd_drive_map(argc - 1, argv + 1);
     int rc = client_main(argc - 1, argv + 1);
