@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "api_internal.h"
+#include "store_json.h"
 #include "store_vehicles.h"
 #include "vehicle.h"
 
@@ -160,7 +161,7 @@ void api_vehicles_post(api_req *req, api_response *res)
     }
     snprintf(v->id, sizeof v->id, "%s", id);
     snprintf(v->name, sizeof v->name, "%s", name);
-    if ((st = vehicle_to_json(v, &norm)) != TW_OK || !(text = cJSON_PrintUnformatted(norm))) {
+    if ((st = vehicle_to_json(v, &norm)) != TW_OK || store_json_print(norm, &text) != TW_OK) {
         api_error(res, 503, "out_of_memory", "out of memory", NULL);
         goto out_free;
     }
@@ -185,7 +186,7 @@ void api_vehicles_post(api_req *req, api_response *res)
         store_vehicle_row_cleanup(&row);
     }
 out_free:
-    cJSON_free(text);
+    free(text);
     cJSON_Delete(norm);
     cJSON_Delete(in);
     free(v);

@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "store_internal.h"
+#include "store_json.h"
 
 void store_vehicle_row_cleanup(store_vehicle_row *r)
 {
@@ -183,15 +184,14 @@ tw_status store_vehicle_ensure_default(store *s, double now_s, tw_error *err)
         tw_error_set(err, ret, 0, NULL, "cannot write the default vehicle profile");
         goto out_free;
     }
-    text = cJSON_PrintUnformatted(obj);
-    if (!text) {
+    if (store_json_print(obj, &text) != TW_OK) {
         ret = tw_error_set(err, TW_ENOMEM, 0, NULL, "out of memory (default vehicle)");
         goto out_free;
     }
     ret = store_vehicle_put(s, STORE_DEFAULT_VEHICLE_ID, v->name[0] ? v->name : "Roam Air", text,
                             now_s, &version, err);
 out_free:
-    cJSON_free(text);
+    free(text);
     cJSON_Delete(obj);
     free(v);
     return ret;
