@@ -94,9 +94,12 @@ tw_status api_buf_number(api_buf *b, double v, const char *null_text)
         int n = snprintf(num, sizeof num, "%.0f", v);
         return api_buf_add(b, num, (size_t)n);
     }
-    int n = snprintf(num, sizeof num, "%.15g", v);
-    if (strtod(num, NULL) != v)
-        n = snprintf(num, sizeof num, "%.17g", v);
+    int n = 0;
+    for (int prec = 15; prec <= 17; prec++) { /* shortest that reads back exactly */
+        n = snprintf(num, sizeof num, "%.*g", prec, v);
+        if (strtod(num, NULL) == v)
+            break;
+    }
     return api_buf_add(b, num, (size_t)n);
 }
 

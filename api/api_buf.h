@@ -26,8 +26,8 @@ tw_status api_buf_reserve(api_buf *b, size_t n);
 tw_status api_buf_add(api_buf *b, const void *data, size_t len);
 tw_status api_buf_str(api_buf *b, const char *s);
 tw_status api_buf_printf(api_buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-/* A number as JSON writes it (shortest of %.15g / %.17g that reads back
- * exactly); NaN and infinities as `null_text` ("null" in JSON, "" in CSV). */
+/* A number as JSON writes it (shortest of %.15g / %.16g / %.17g that reads
+ * back exactly); NaN and infinities as `null_text` ("null" in JSON, "" in CSV). */
 tw_status api_buf_number(api_buf *b, double v, const char *null_text);
 /* A JSON string literal with escapes. */
 tw_status api_buf_json_string(api_buf *b, const char *s);
