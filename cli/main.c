@@ -13,6 +13,7 @@
 
 #include "analysis.h"
 #include "client.h"
+#include "doctor.h"
 #include "commands.h"
 #include "metrics.h"
 #include "pipeline.h"
@@ -37,6 +38,8 @@ static void usage(FILE *f)
           "  vehicle default\n"
           "  sensitivity FILE [--params a,b] [--delta 0.1] [--vehicle F] [--json]\n"
           "  scenarios TRIP... [--scenarios hilly,passenger,low_drag,gravel] [--json]\n"
+          "  diagnose [--vehicle F] TRIP... [--holdout TRIP...] [--payload-kg KG]\n"
+          "        [--preprocess diagnostic|profile] [--json] [--apply-out PROFILE.json]\n"
           "  drive-map estimate --vehicle F TRIP... [--holdout TRIP...] [--json]\n"
           "daemon client (--server URL or TRIPWATT_SERVER):\n"
           "  upload FILE [--vehicle ID] [--payload-kg KG], trips, trip ID,\n"
@@ -709,6 +712,127 @@ out_free:
     return rc;
 }
 
+static int sink_stdout(void *ctx, const char *data, size_t len)
+{
+    (void)ctx;
+    return fwrite(data, 1, len, stdout) == len ? 0 : -1;
+}
+
+/* tripwatt diagnose --vehicle F TRIP... [--holdout TRIP...] [--payload-kg KG]
+ * (applies to the trips after it) [--preprocess diagnostic|profile]
+ * [--json] [--apply-out PROFILE.json] */
+static int cmd_diagnose(int argc, char **argv)
+{
+    enum { MAX_TRIPS = 64 };
+    const char *vfile = NULL, *apply_out = NULL;
+    doctor_trip trips[MAX_TRIPS];
+    trip_raw raws[MAX_TRIPS];
+    size_t n = 0;
+    int json = 0, holdout = 0, rc = 1;
+    double payload = NAN;
+    doctor_options opt;
+    doctor_options_default(&opt);
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        if (strcmp(a, "--vehicle") == 0 && i + 1 < argc)
+            vfile = argv[++i];
+        else if (strcmp(a, "--apply-out") == 0 && i + 1 < argc)
+            apply_out = argv[++i];
+        else if (strcmp(a, "--holdout") == 0)
+            holdout = 1;
+        else if (strcmp(a, "--fit") == 0)
+            holdout = 0;
+        else if (strcmp(a, "--json") == 0)
+            json = 1;
+        else if (strcmp(a, "--preprocess") == 0 && i + 1 < argc) {
+            const char *m = argv[++i];
+            if (strcmp(m, "diagnostic") == 0)
+                opt.preprocess = DOCTOR_PP_DIAGNOSTIC;
+            else if (strcmp(m, "profile") == 0)
+                opt.preprocess = DOCTOR_PP_PROFILE;
+            else {
+                fprintf(stderr, "tripwatt diagnose: --preprocess is diagnostic or profile\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (strcmp(a, "--payload-kg") == 0 && i + 1 < argc) {
+            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+                fprintf(stderr, "tripwatt diagnose: --payload-kg needs a number >= 0\n");
+                return EXIT_BAD_INPUT;
+            }
+        } else if (a[0] != '-' && n < MAX_TRIPS) {
+            trips[n].id = a;
+            trips[n].payload_kg = payload;
+            trips[n].holdout = holdout;
+            n++;
+        } else {
+            fprintf(stderr, "tripwatt diagnose: unexpected argument '%s'\n", a);
+            return EXIT_BAD_INPUT;
+        }
+    }
+    if (n == 0) {
+        fprintf(stderr, "usage: tripwatt diagnose [--vehicle F] TRIP.csv... [--holdout TRIP.csv...]\n"
+                        "       [--payload-kg KG (for the trips after it)] [--preprocess "
+                        "diagnostic|profile]\n       [--json] [--apply-out PROFILE.json]\n");
+        return EXIT_BAD_INPUT;
+    }
+    vehicle *veh = malloc(sizeof *veh), *cal = malloc(sizeof *cal);
+    cJSON *report = NULL;
+    size_t loaded = 0;
+    if (!veh || !cal)
+        goto out_free;
+    if ((rc = load_vehicle(vfile, veh)) != 0)
+        goto out_free;
+    for (; loaded < n; loaded++) {
+        trip_meta meta = {.payload_kg = NAN};
+        trip_raw_init(&raws[loaded]);
+        if ((rc = load_trip(trips[loaded].id, &raws[loaded], &meta)) != 0) {
+            trip_raw_free(&raws[loaded]);
+            goto out_free;
+        }
+        if (isnan(trips[loaded].payload_kg))
+            trips[loaded].payload_kg = meta.payload_kg;
+        trips[loaded].raw = &raws[loaded];
+    }
+    tw_error err;
+    tw_error_clear(&err);
+    if (doctor_run(veh, trips, n, &opt, &report, cal, &err) != TW_OK) {
+        fprintf(stderr, "tripwatt diagnose: %s\n", err.message);
+        rc = EXIT_BAD_INPUT;
+        goto out_free;
+    }
+    if (json)
+        print_json(report);
+    else
+        doctor_format_text(report, sink_stdout, NULL);
+    if (apply_out) {
+        cJSON *pj = NULL;
+        FILE *f = fopen(apply_out, "w");
+        char *text = NULL;
+        cal->version = veh->version + 1;
+        if (!f || vehicle_to_json(cal, &pj) != TW_OK || !(text = cJSON_Print(pj)) ||
+            fputs(text, f) < 0 || fputc('\n', f) < 0) {
+            fprintf(stderr, "tripwatt diagnose: cannot write %s\n", apply_out);
+            rc = 1;
+        } else if (!json) {
+            printf("\nwrote the calibrated profile (version %d) to %s\n", cal->version, apply_out);
+        }
+        if (f && fclose(f) != 0)
+            rc = 1;
+        cJSON_free(text);
+        cJSON_Delete(pj);
+        if (rc)
+            goto out_free;
+    }
+    rc = 0;
+out_free:
+    for (size_t i = 0; i < loaded; i++)
+        trip_raw_free(&raws[i]);
+    cJSON_Delete(report);
+    free(veh);
+    free(cal);
+    return rc;
+}
+
 static int cmd_vehicle(int argc, char **argv)
 {
     if (argc < 2 || strcmp(argv[1], "default") != 0) {
@@ -758,6 +882,8 @@ int main(int argc, char **argv)
         return cmd_sensitivity(argc - 1, argv + 1);
     if (strcmp(cmd, "scenarios") == 0 && !client_wants(argc - 1, argv + 1))
         return cmd_scenarios(argc - 1, argv + 1);
+    if (strcmp(cmd, "diagnose") == 0 && !client_wants(argc - 1, argv + 1))
+        return cmd_diagnose(argc - 1, argv + 1);
     if (strcmp(cmd, "drive-map") == 0)
         return cmd_drive_map(argc - 1, argv + 1);
     int rc = client_main(argc - 1, argv + 1);
