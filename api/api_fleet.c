@@ -15,13 +15,14 @@ static int api_fleet_one(void *ctx, const store_fleet_group *g)
 {
     api_fleet_ctx *c = ctx;
     cJSON *o = cJSON_CreateObject();
-    cJSON *e = o ? cJSON_AddObjectToObject(o, "energy_wh") : NULL;
-    cJSON *w = o ? cJSON_AddObjectToObject(o, "wh_per_km") : NULL;
-    if (!e || !w || !cJSON_AddStringToObject(o, c->key_name, g->key) ||
+    cJSON *e = NULL, *w = NULL;
+    if (!o || !cJSON_AddStringToObject(o, c->key_name, g->key) ||
         !cJSON_AddNumberToObject(o, "trips", (double)g->trips) ||
         !cJSON_AddNumberToObject(o, "simulated", (double)g->simulated) ||
         api_add_number(o, "distance_km", g->distance_km) != 0 ||
         api_add_number(o, "duration_s", g->duration_s) != 0 ||
+        !(e = cJSON_AddObjectToObject(o, "energy_wh")) ||
+        !(w = cJSON_AddObjectToObject(o, "wh_per_km")) ||
         api_add_number(e, "simulated", g->sim_wh) != 0 ||
         api_add_number(e, "measured", g->meas_wh) != 0 ||
         api_add_number(w, "simulated", g->sim_wh_per_km) != 0 ||
