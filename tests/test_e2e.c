@@ -663,6 +663,40 @@ START_TEST(test_other_routes)
 }
 END_TEST
 
+/* The client commands of bin/tripwatt against the daemon. */
+START_TEST(test_client_commands)
+{
+    char bin[512], file[600], bad[600];
+    tw_bytes csv = {0}, out = {0};
+    ck_assert_int_eq(tw_synth("city", 3, 8, &csv), 0);
+    snprintf(file, sizeof file, "%s/c.csv", tmp);
+    snprintf(bad, sizeof bad, "%s/bad.csv", tmp);
+    ck_assert_int_eq(tw_write_file(file, csv.data, csv.len), 0);
+    ck_assert_int_eq(tw_write_file(bad, "time,speed_kmh\n0,1\n1,x\n", 23), 0);
+    tw_bin("tripwatt", bin, sizeof bin);
+    char *up[] = {bin, "upload", file, "--payload-kg", "85", "--server", dmn.url, NULL};
+    ck_assert_int_eq(tw_run(up, NULL, 0, &out), 0);
+    cJSON *j = cJSON_ParseWithLength(out.data, out.len);
+    char id[32];
+    snprintf(id, sizeof id, "%.0f", num(cJSON_GetObjectItemCaseSensitive(j, "job"), "id"));
+    cJSON_Delete(j);
+    tw_bytes_free(&out);
+    char *wait[] = {bin, "job", id, "--wait", "--server", dmn.url, NULL};
+    ck_assert_int_eq(tw_run(wait, NULL, 0, NULL), 0);
+    char *series[] = {bin, "series", "1", "--csv", "--server", dmn.url, NULL};
+    ck_assert_int_eq(tw_run(series, NULL, 0, &out), 0);
+    ck_assert_int_eq(strncmp(out.data, "time_s,", 7), 0);
+    tw_bytes_free(&out);
+    char *badup[] = {bin, "upload", bad, "--server", dmn.url, NULL};
+    ck_assert_int_eq(tw_run(badup, NULL, 0, NULL), 2);
+    char *missing[] = {bin, "trip", "999", "--server", dmn.url, NULL};
+    ck_assert_int_eq(tw_run(missing, NULL, 0, NULL), 2);
+    char *fleet[] = {bin, "fleet", "--group-by", "day", "--server", dmn.url, NULL};
+    ck_assert_int_eq(tw_run(fleet, NULL, 0, NULL), 0);
+    tw_bytes_free(&csv);
+}
+END_TEST
+
 static Suite *e2e_suite(void)
 {
     Suite *s = suite_create("e2e");
@@ -676,6 +710,7 @@ static Suite *e2e_suite(void)
     tcase_add_test(tc, test_sigkill_job_resumes);
     tcase_add_test(tc, test_concurrent_uploads);
     tcase_add_test(tc, test_other_routes);
+    tcase_add_test(tc, test_client_commands);
     suite_add_tcase(s, tc);
     return s;
 }
