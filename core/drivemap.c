@@ -978,7 +978,7 @@ static int add_validation(cJSON *o, const drivemap_validation *v)
 
 static int add_counts(cJSON *root, const drivemap_counts *c)
 {
-    cJSON *o = cJSON_AddObjectToObject(root, "samples");
+    cJSON *o = cJSON_AddObjectToObject(root, "counts");
     if (!o)
         return -1;
 #define COUNT_(f)                                                   \
