@@ -32,7 +32,9 @@
 #define KMAX 10    /* columns of one fit */
 #define FOLD_MAX 64
 #define SINGLE_TRIP_BLOCKS 3
-#define SCREEN_TOP 4 /* candidates refitted nonlinearly per step */
+#define SLOPE_SIGMAS {0.0, 2.0, 4.0, 7.0, 10.0, 15.0} /* s */
+#define SCREEN_TOP 4
+#define N_VIEWS 3 /* candidates refitted nonlinearly per step */
 
 /* Finite-difference steps, per effect parameter (units of the parameter). */
 static double fd_step(const char *param)
@@ -86,6 +88,8 @@ typedef struct doctor_ctx {
     vehicle *work;           /* scratch vehicle for simulations */
     int has_explicit_holdout;
     int n_folds;             /* CV folds over fitting data */
+    double slope_sigma;      /* s, of the diagnostic view */
+    double alt_sigma;        /* s, of the robustness view */
 } doctor_ctx;
 
 static double *theta_ptr(vehicle *v, const vehicle_effect_info *e)
@@ -460,6 +464,8 @@ typedef struct dstep {
     double bic_delta, gain_rel;
     double other_value, other_t; /* with the other pre-processing */
     int other_ok;
+    double alt_value, alt_t;     /* with another slope smoothing */
+    int fragile;                 /* 1: the evidence does not survive it */
 } dstep;
 
 typedef struct dresult {
@@ -567,9 +573,6 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
             memcpy(idx, set, (size_t)k * sizeof *idx);
             idx[k] = (int)j;
             evaluate(c, s, idx, k + 1, &cand[j]);
-            if (getenv("TW_DOCTOR_DEBUG"))
-                fprintf(stderr, "  cand %s ok %d beta %g rss %g cv %g\n", c->fx[j].id, cand[j].ok,
-                        cand[j].beta[k], cand[j].rss, cand[j].cv_rss);
             if (cand[j].ok && (bj < 0 || cand[j].rss < best.rss)) {
                 best = cand[j];
                 bj = (int)j;
@@ -613,9 +616,6 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
                 continue;
             /* in-sample RSS at the converged point (beta ~ 0 there) */
             nl[j].rss = rss_of_sum(c, s, idx, k + 1, nl[j].beta);
-            if (getenv("TW_DOCTOR_DEBUG"))
-                fprintf(stderr, "  refit %s value %g rss %g cv %g\n", c->fx[j].id, th[j],
-                        nl[j].rss, nl[j].cv_rss);
             if (bj < 0 || nl[j].rss < nl[bj].rss) {
                 bj = j;
                 memcpy(best_theta, th, c->ne * sizeof *th);
@@ -634,9 +634,6 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
         double gain = (cur.rss - best.rss) / cur.rss;
         double bic_delta = n_eff * log(best.rss / cur.rss) + log(n_eff);
         const vehicle_effect_info *e = &c->fx[bj];
-        if (getenv("TW_DOCTOR_DEBUG"))
-            fprintf(stderr, "step %d: best %s value %g t %g rss %g -> %g n_eff %g\n", k,
-                    c->fx[bj].id, value, t, cur.rss, best.rss, n_eff);
         const char *why = NULL;
         if (!(fabs(t) >= c->opt->t_min))
             why = "not significant (HAC t below threshold)";
@@ -1022,6 +1019,13 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
                                 ? ": the evidence survives"
                                 : ": the evidence does NOT survive a change of pre-processing");
         }
+        if (c->opt->preprocess == DOCTOR_PP_DIAGNOSTIC && len > 0 && (size_t)len < sizeof evidence)
+            len += snprintf(evidence + len, sizeof evidence - (size_t)len,
+                            "; with slope smoothing %g s instead of %g s: %.4g %s (t = %.1f)%s",
+                            c->alt_sigma, c->slope_sigma, d->alt_value, unit_of(e), d->alt_t,
+                            d->fragile ? ": FRAGILE, the evidence depends on how the slope is "
+                                         "estimated; not named"
+                                       : ": stable");
         if (d->ambiguous && len > 0 && (size_t)len < sizeof evidence) {
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
                             "; the data cannot tell it from:");
@@ -1045,6 +1049,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
             !cJSON_AddNumberToObject(o, "wh_per_km_error_pct_after", d->err_pct_after) ||
             !cJSON_AddNumberToObject(o, "t", d->t) ||
             !cJSON_AddBoolToObject(o, "ambiguous", d->ambiguous) ||
+            !cJSON_AddBoolToObject(o, "fragile", d->fragile) ||
             !cJSON_AddStringToObject(o, "evidence", evidence)) {
             st = TW_ENOMEM;
             goto out_free;
@@ -1072,6 +1077,8 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
                 st = TW_ENOMEM;
                 goto out_free;
             }
+        } else if (d->fragile) {
+            /* reported in steps, not named */
         } else if (!cJSON_AddItemToArray(named, cJSON_CreateString(e->id)) ||
                    !cJSON_AddNumberToObject(pe, e->parameter, d->value)) {
             st = TW_ENOMEM;
@@ -1097,7 +1104,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
     double theta_named[NE_MAX];
     memcpy(theta_named, theta0, c->ne * sizeof *theta_named);
     for (int i = 0; i < r->n_steps; i++)
-        if (!r->steps[i].ambiguous)
+        if (!r->steps[i].ambiguous && !r->steps[i].fragile)
             theta_named[r->steps[i].effect] = r->steps[i].value;
     fit_eval *use = &ev1;
     if ((st = metrics_block(c, views, nv, theta_named, use, report, "final", err)))
@@ -1116,6 +1123,47 @@ out_free:
 }
 
 /* ---- entry ------------------------------------------------------------- */
+
+/* The diagnostic view's slope smoothing: one sigma for distance and
+ * elevation differences, the one among SLOPE_SIGMAS that leaves the smallest
+ * baseline residual on the fitting trips (better grades, smaller residual:
+ * small with exact GPS, larger with jitter). OUT *sigma. scratch is a
+ * pipeline_result the caller owns (reused). */
+static tw_status choose_slope_sigma(const vehicle *veh, const doctor_trip *trips, size_t n,
+                                    vehicle *diag, pipeline_result *scratch, double *sigma,
+                                    tw_error *err)
+{
+    static const double sigmas[] = SLOPE_SIGMAS;
+    double best = INFINITY;
+    *sigma = veh->preprocess.elevation_sigma_s;
+    for (size_t k = 0; k < sizeof sigmas / sizeof sigmas[0]; k++) {
+        double rss = 0.0;
+        for (size_t i = 0; i < n; i++) {
+            if (trips[i].holdout)
+                continue;
+            *diag = *veh;
+            diag->preprocess.speed_sigma_s =
+                trips[i].raw->ch[TRIP_CH_RPM] ? 0.0 : veh->preprocess.speed_sigma_s;
+            diag->preprocess.distance_sigma_s = diag->preprocess.elevation_sigma_s = sigmas[k];
+            tw_status st = pipeline_run(trips[i].raw, diag, trips[i].payload_kg, scratch, err);
+            if (st)
+                return st;
+            if (!scratch->ch.has_p_meas)
+                continue;
+            for (size_t t = 0; t < scratch->ch.n; t++) {
+                double r = scratch->ch.p_meas_w[t] - scratch->p_bat_w[t];
+                rss += r * r;
+            }
+        }
+        if (rss < best) {
+            best = rss;
+            *sigma = sigmas[k];
+        }
+    }
+    pipeline_result_free(scratch);
+    pipeline_result_init(scratch);
+    return TW_OK;
+}
 
 static void view_free(dview *v, size_t ne)
 {
@@ -1138,6 +1186,40 @@ static tw_status view_alloc(dview *v, size_t ne)
         ok = ok && v->sig[j];
     }
     return ok ? TW_OK : TW_ENOMEM;
+}
+
+/* Joint refit of the selected set on another view, from theta: OUT the
+ * values, t-statistics and HAC standard errors per step (any may be NULL). */
+static tw_status values_on(doctor_ctx *c, dview *views, size_t nv, const dresult *r,
+                           const double *theta, double *value, double *t, double *se,
+                           tw_error *err)
+{
+    int set[KMAX];
+    double th[NE_MAX], sd[KMAX];
+    for (int i = 0; i < r->n_steps; i++)
+        set[i] = r->steps[i].effect;
+    memcpy(th, theta, c->ne * sizeof *th);
+    tw_status st = refit(c, views, nv, set, r->n_steps, th, err);
+    if (st)
+        return st;
+    allstats *s = malloc(sizeof *s);
+    if (!s)
+        return TW_ENOMEM;
+    stats_build(c, views, nv, s);
+    fit_eval fe;
+    evaluate(c, s, set, r->n_steps, &fe);
+    free(s);
+    hac_se(c, views, nv, set, r->n_steps, fe.beta, sd);
+    for (int i = 0; i < r->n_steps; i++) {
+        double v = th[set[i]] + (fe.ok ? fe.beta[i] : 0.0);
+        if (value)
+            value[i] = v;
+        if (t)
+            t[i] = (v - c->fx[set[i]].baseline) / sd[i];
+        if (se)
+            se[i] = sd[i];
+    }
+    return TW_OK;
 }
 
 tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
@@ -1166,8 +1248,8 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         return TW_EINTERNAL;
     c.work = malloc(sizeof *c.work);
     diag = malloc(sizeof *diag);
-    pr = calloc(2 * n, sizeof *pr);
-    views = calloc(2 * n, sizeof *views);
+    pr = calloc(N_VIEWS * n, sizeof *pr);
+    views = calloc(N_VIEWS * n, sizeof *views);
     res = calloc(1, sizeof *res);
     res_other = calloc(1, sizeof *res_other);
     if (!c.work || !diag || !pr || !views || !res || !res_other) {
@@ -1189,22 +1271,31 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     }
     c.n_folds = c.has_explicit_holdout ? 1 : (n_fit == 1 ? SINGLE_TRIP_BLOCKS : (int)n_fit);
 
+    double slope_sigma;
+    pipeline_result_init(&pr[0]);
+    st = choose_slope_sigma(veh, trips, n, diag, &pr[0], &slope_sigma, err);
+    if (st)
+        goto out_free;
+
+    /* three views: 0 diagnostic, 1 the profile's, 2 diagnostic with another
+     * slope smoothing (does the evidence survive it?) */
+    const double alt_sigma = slope_sigma < 4.0 ? slope_sigma + 4.0 : 2.0 * slope_sigma;
+    c.slope_sigma = slope_sigma;
+    c.alt_sigma = alt_sigma;
     int fold = 0;
     for (size_t i = 0; i < n; i++) {
-        for (int w = 0; w < 2; w++) {
-            pipeline_result *p = &pr[2 * i + (size_t)w];
+        for (int w = 0; w < N_VIEWS; w++) {
+            pipeline_result *p = &pr[N_VIEWS * i + (size_t)w];
             pipeline_result_init(p);
-            vehicle *pv = w == 0 ? diag : c.work;
-            if (w == 1)
-                *c.work = *veh;
-            /* the diagnostic view keeps speed smoothing for speed not from rpm */
-            if (w == 0) {
-                *diag = *veh;
-                diag->preprocess.elevation_sigma_s = diag->preprocess.distance_sigma_s;
+            *diag = *veh;
+            if (w != 1) {
+                /* the diagnostic views keep speed smoothing for speed not from rpm */
+                diag->preprocess.distance_sigma_s = diag->preprocess.elevation_sigma_s =
+                    w == 0 ? slope_sigma : alt_sigma;
                 diag->preprocess.speed_sigma_s =
                     trips[i].raw->ch[TRIP_CH_RPM] ? 0.0 : veh->preprocess.speed_sigma_s;
             }
-            st = pipeline_run(trips[i].raw, pv, trips[i].payload_kg, p, err);
+            st = pipeline_run(trips[i].raw, diag, trips[i].payload_kg, p, err);
             if (st) {
                 char msg[TW_ERROR_MESSAGE_MAX];
                 snprintf(msg, sizeof msg, "%s", err ? err->message : "");
@@ -1232,8 +1323,10 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         if (!trips[i].holdout)
             fold++;
     }
-    dview *sel = opt.preprocess == DOCTOR_PP_DIAGNOSTIC ? views : views + n;
-    dview *oth = opt.preprocess == DOCTOR_PP_DIAGNOSTIC ? views + n : views;
+    const int diag_sel = opt.preprocess == DOCTOR_PP_DIAGNOSTIC;
+    dview *sel = diag_sel ? views : views + n;
+    dview *oth = diag_sel ? views + n : views;
+    dview *alt = views + 2 * n;
 
     double theta0[NE_MAX];
     for (size_t j = 0; j < ne; j++)
@@ -1241,31 +1334,32 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     st = select_effects(&c, sel, n, res, err);
     if (st)
         goto out_free;
-    /* does the evidence survive the other pre-processing? */
+    /* does the evidence survive other pre-processing? */
     if (res->n_steps > 0) {
-        int set[KMAX];
-        for (int i = 0; i < res->n_steps; i++)
-            set[i] = res->steps[i].effect;
-        memcpy(res_other->theta, res->theta, ne * sizeof(double));
-        st = refit(&c, oth, n, set, res->n_steps, res_other->theta, err);
+        double se_sel[KMAX], v_oth[KMAX], t_oth[KMAX], se_oth[KMAX], v_alt[KMAX], t_alt[KMAX],
+            se_alt[KMAX];
+        st = values_on(&c, sel, n, res, res->theta, NULL, NULL, se_sel, err);
+        if (!st)
+            st = values_on(&c, oth, n, res, res->theta, v_oth, t_oth, se_oth, err);
+        if (!st && diag_sel)
+            st = values_on(&c, alt, n, res, res->theta, v_alt, t_alt, se_alt, err);
         if (st)
             goto out_free;
-        allstats *s = malloc(sizeof *s);
-        if (!s) {
-            st = TW_ENOMEM;
-            goto out_free;
-        }
-        stats_build(&c, oth, n, s);
-        fit_eval fe;
-        evaluate(&c, s, set, res->n_steps, &fe);
-        free(s);
-        double se[KMAX];
-        hac_se(&c, oth, n, set, res->n_steps, fe.beta, se);
         for (int i = 0; i < res->n_steps; i++) {
             dstep *d = &res->steps[i];
-            d->other_value = res_other->theta[d->effect];
-            d->other_t = (d->other_value - c.fx[d->effect].baseline) / se[i];
+            d->other_value = v_oth[i];
+            d->other_t = t_oth[i];
             d->other_ok = isfinite(d->other_t);
+            if (!diag_sel)
+                continue;
+            d->alt_value = v_alt[i];
+            d->alt_t = t_alt[i];
+            double base = c.fx[d->effect].baseline;
+            double tol = 0.25 * fabs(d->value - base) +
+                         2.0 * sqrt(se_sel[i] * se_sel[i] + se_alt[i] * se_alt[i]);
+            d->fragile = !(fabs(d->alt_t) >= opt.t_min / 2.0 &&
+                           (d->alt_value - base) * (d->value - base) > 0.0 &&
+                           fabs(d->alt_value - d->value) <= tol);
         }
     }
     report = cJSON_CreateObject();
@@ -1289,14 +1383,15 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
                                               : "leave-one-trip-out (linearised)") ||
         !cJSON_AddNumberToObject(info, "fitting_trips", (double)n_fit) ||
         !cJSON_AddNumberToObject(info, "heldout_trips", (double)(n - n_fit)) ||
-        !cJSON_AddNumberToObject(info, "t_min", opt.t_min)) {
+        !cJSON_AddNumberToObject(info, "t_min", opt.t_min) ||
+        !cJSON_AddNumberToObject(info, "slope_sigma_s", slope_sigma)) {
         st = TW_ENOMEM;
         goto out_free;
     }
     if (calibrated) {
         *calibrated = *veh;
         for (int i = 0; i < res->n_steps; i++)
-            if (!res->steps[i].ambiguous)
+            if (!res->steps[i].ambiguous && !res->steps[i].fragile)
                 *theta_ptr(calibrated, &c.fx[res->steps[i].effect]) = res->steps[i].value;
     }
     *report_out = report;
@@ -1304,10 +1399,10 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
 out_free:
     cJSON_Delete(report);
     if (views)
-        for (size_t i = 0; i < 2 * n; i++)
+        for (size_t i = 0; i < N_VIEWS * n; i++)
             view_free(&views[i], ne);
     if (pr)
-        for (size_t i = 0; i < 2 * n; i++)
+        for (size_t i = 0; i < N_VIEWS * n; i++)
             pipeline_result_free(&pr[i]);
     free(views);
     free(pr);
@@ -1377,12 +1472,15 @@ tw_status doctor_format_text(const cJSON *r, int (*sink)(void *, const char *, s
     {
         const cJSON *ci = cJSON_GetObjectItemCaseSensitive(w, "ci95");
         const cJSON *amb = cJSON_GetObjectItemCaseSensitive(w, "ambiguous");
+        const cJSON *frag = cJSON_GetObjectItemCaseSensitive(w, "fragile");
         bad |= sinkf(sink, ctx, "   %s %s = %.4g %s, 95 %% [%.4g, %.4g]%s\n      %s\n",
                      cJSON_GetObjectItemCaseSensitive(w, "effect")->valuestring,
                      cJSON_GetObjectItemCaseSensitive(w, "parameter")->valuestring,
                      num(w, "value"), cJSON_GetObjectItemCaseSensitive(w, "unit")->valuestring,
                      cJSON_GetArrayItem(ci, 0)->valuedouble, cJSON_GetArrayItem(ci, 1)->valuedouble,
-                     cJSON_IsTrue(amb) ? "  (AMBIGUOUS: not named)" : "",
+                     cJSON_IsTrue(amb)    ? "  (AMBIGUOUS: not named)"
+                     : cJSON_IsTrue(frag) ? "  (FRAGILE: not named)"
+                                          : "",
                      cJSON_GetObjectItemCaseSensitive(w, "evidence")->valuestring);
         any = 1;
     }

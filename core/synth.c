@@ -12,7 +12,8 @@
  *    those values pre-processed with smoothing off, carrying the hidden
  *    effects; battery voltage from an open-circuit-voltage curve and an
  *    internal resistance; current = power / voltage.
- * 4. Noise last: white current noise, AR(1) GPS jitter.
+ * 4. Noise last: white current noise, AR(1) GPS jitter (correlation 0.95 per
+ *    second: GPS error drifts over tens of seconds).
  */
 #include "synth.h"
 
@@ -140,6 +141,7 @@ static void make_trace(trace *t, synth_kind kind, rng *r)
 {
     const int city = kind == SYNTH_CITY;
     hold(t, rng_range(r, 5.0, 15.0), 0.0, 1.0, r); /* at rest before leaving */
+    int moved = 0;
     while (t->len < t->n) {
         size_t left = t->n - t->len;
         int legs = city ? 1 + (int)(rng_u(r) * 3.0) : 2 + (int)(rng_u(r) * 4.0);
@@ -147,10 +149,13 @@ static void make_trace(trace *t, synth_kind kind, rng *r)
             double vt = (city ? rng_range(r, 30.0, 58.0) : rng_range(r, 56.0, 80.0)) / 3.6;
             double v0 = t->v[t->len - 1];
             double a = vt > v0 ? rng_range(r, 0.6, 1.1) : rng_range(r, 0.5, 1.0);
-            double need = fabs(vt - v0) / a + vt / 1.0 + 10.0; /* reach, cruise, stop */
             left = t->n - t->len;
-            if ((double)left < need + 30.0)
+            if (!moved) /* a short ride must still leave: cap the first target */
+                vt = fmin(vt, 0.2 * ((double)left - 25.0));
+            double need = fabs(vt - v0) / a + vt / 1.0 + 10.0; /* reach, cruise, stop */
+            if (vt <= 1.0 || (double)left < need + (moved ? 30.0 : 0.0))
                 break;
+            moved = 1;
             transition(t, vt, a);
             double cruise = city ? rng_range(r, 20.0, 110.0) : rng_range(r, 60.0, 280.0);
             left = t->n - t->len;
@@ -186,6 +191,7 @@ static const double terrain_lambda_m[N_TERRAIN] = {2500.0, 5000.0, 10000.0, 2000
 static const double terrain_slope[N_TERRAIN] = {0.016, 0.020, 0.018, 0.014}; /* rad, amplitude */
 
 #define BATTERY_WH 3500.0     /* Wh, pack energy */
+#define GPS_JITTER_RHO 0.95   /* per-second correlation of GPS error (~20 s) */
 #define BATTERY_R_OHM 0.08    /* Ohm, internal resistance */
 #define CELL_SERIES 20        /* 20s Li-ion: 60..84 V */
 
@@ -340,7 +346,7 @@ tw_status synth_generate(const vehicle *veh_in, const synth_options *opt, trip_r
 
     /* 4. noise */
     double jn = 0.0, je = 0.0, ju = 0.0;
-    const double rho = 0.7, innov = sqrt(1.0 - rho * rho);
+    const double rho = GPS_JITTER_RHO, innov = sqrt(1.0 - rho * rho);
     for (size_t k = 0; k < n; k++) {
         double i_meas = curr[k] + (opt->noise_a > 0.0 ? opt->noise_a * rng_gauss(&r) : 0.0);
         out->ch[TRIP_CH_VOLT][k] = volt[k];
