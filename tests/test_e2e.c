@@ -488,17 +488,18 @@ START_TEST(test_restart_keeps_everything)
 }
 END_TEST
 
-START_TEST(test_sigkill_job_resumes)
+/* Start a daemon whose workers hold each job 20 s, upload, wait until the
+ * job runs. OUT trip and job ids. */
+static void start_slow_job(int seed, long long *trip, long long *job)
 {
     static const char *const slow[] = {"TRIPWATT_TEST_JOB_DELAY_MS=20000", NULL};
     tw_bytes csv = {0};
-    long long trip, job;
     char path[64];
     ck_assert_int_eq(tw_daemon_stop(&dmn, 15), 0);
     start_daemon(slow);
-    ck_assert_int_eq(tw_synth("city", 5, 6, &csv), 0);
-    ck_assert_int_eq(upload("", "text/csv", &csv, &trip, &job), 201);
-    snprintf(path, sizeof path, "/v1/jobs/%lld", job);
+    ck_assert_int_eq(tw_synth("city", 5, seed, &csv), 0);
+    ck_assert_int_eq(upload("", "text/csv", &csv, trip, job), 201);
+    snprintf(path, sizeof path, "/v1/jobs/%lld", *job);
     double t0 = tw_now_s();
     int running = 0;
     while (!running && tw_now_s() - t0 < 10) {
@@ -508,6 +509,37 @@ START_TEST(test_sigkill_job_resumes)
         cJSON_Delete(j);
     }
     ck_assert(running);
+    tw_bytes_free(&csv);
+}
+
+/* SIGTERM while a job runs: the daemon stops within 10 s, the job goes back
+ * to the queue and completes after the restart. */
+START_TEST(test_sigterm_requeues_running_job)
+{
+    long long trip, job;
+    char path[64];
+    start_slow_job(9, &trip, &job);
+    double t0 = tw_now_s();
+    ck_assert_int_eq(tw_daemon_stop(&dmn, 15), 0);
+    ck_assert_msg(tw_now_s() - t0 < 10.0, "shutdown took %.1f s", tw_now_s() - t0);
+    start_daemon(NULL);
+    ck_assert_int_eq(tw_wait_job(dmn.url, job, 30), 1);
+    cJSON *j = NULL;
+    snprintf(path, sizeof path, "/v1/jobs/%lld", job);
+    ck_assert_int_eq(req("GET", path, NULL, NULL, 0, &j), 200);
+    ck_assert(num(j, "attempts") == 2.0);
+    cJSON_Delete(j);
+    cJSON_Delete(daemon_metrics(trip));
+}
+END_TEST
+
+START_TEST(test_sigkill_job_resumes)
+{
+    tw_bytes csv = {0};
+    long long trip, job;
+    char path[64];
+    start_slow_job(6, &trip, &job);
+    snprintf(path, sizeof path, "/v1/jobs/%lld", job);
     tw_daemon_kill(&dmn); /* SIGKILL while the job runs */
     start_daemon(NULL);
     ck_assert_int_eq(tw_wait_job(dmn.url, job, 30), 1);
@@ -708,6 +740,7 @@ static Suite *e2e_suite(void)
     tcase_add_test(tc, test_malformed_uploads);
     tcase_add_test(tc, test_restart_keeps_everything);
     tcase_add_test(tc, test_sigkill_job_resumes);
+    tcase_add_test(tc, test_sigterm_requeues_running_job);
     tcase_add_test(tc, test_concurrent_uploads);
     tcase_add_test(tc, test_other_routes);
     tcase_add_test(tc, test_client_commands);
