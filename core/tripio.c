@@ -1052,8 +1052,6 @@ tw_status tripio_write_csv(const trip_raw *r, const char *const *comments, size_
     w->len = 0;
     w->failed = 0;
 
-    for (size_t k = 0; k < n_comments; k++)
-        writer_comment(w, comments[k]);
     int first = 1;
     for (int c = 0; c < TRIP_CH_COUNT; c++) {
         if (!r->ch[c])
@@ -1064,6 +1062,10 @@ tw_status tripio_write_csv(const trip_raw *r, const char *const *comments, size_
         first = 0;
     }
     writer_put(w, "\n", 1);
+    /* comments after the header: a reader that looks at the first line sees
+     * the column names */
+    for (size_t k = 0; k < n_comments; k++)
+        writer_comment(w, comments[k]);
 
     for (size_t i = 0; i < r->n && !w->failed; i++) {
         if (WRITE_BUF - w->len < WRITE_ROW_MAX)

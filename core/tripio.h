@@ -114,9 +114,9 @@ void tripio_format_iso8601(double epoch_s, char *buf, size_t size);
 /* Where formatted text goes: return 0 on success, non-zero to stop. */
 typedef int (*tw_sink_fn)(void *ctx, const char *data, size_t len);
 
-/* Write r as CSV (header of its present channels, then one line a sample),
- * preceded by the given comment lines (each written as "# line\n"; may be
- * NULL / 0). Returns TW_EIO when the sink fails. */
+/* Write r as CSV: the header of its present channels, then the given
+ * comment lines (each written as "# line\n"; may be NULL / 0), then one line
+ * a sample. Returns TW_EIO when the sink fails. */
 tw_status tripio_write_csv(const trip_raw *r, const char *const *comments, size_t n_comments,
                            tw_sink_fn sink, void *ctx);
 

@@ -815,10 +815,10 @@ START_TEST(write_csv_format_and_round_trip)
     const char *comments[] = {"tripwatt synth", "two\nlines"};
     strbuf b = {0};
     ck_assert_int_eq(tripio_write_csv(&r, comments, 2, strbuf_sink, &b), TW_OK);
-    ck_assert_str_eq(b.s, "# tripwatt synth\n"
+    ck_assert_str_eq(b.s, "time,lat,lon,alt_m,speed_kmh,bat_voltage_v,bat_power_w\n"
+                          "# tripwatt synth\n"
                           "# two\n"
                           "# lines\n"
-                          "time,lat,lon,alt_m,speed_kmh,bat_voltage_v,bat_power_w\n"
                           "0.000,48.1372841,11.5756123,519.250,0.0000,72.1234,1117.555\n"
                           "1.000,48.1373012,11.5757000,519.125,12.3456,71.9000,-250.500\n"
                           "2.125,-0.0000001,179.9999999,-3.500,99.9999,,0.001\n");
