@@ -7,6 +7,8 @@
 
 #include "api_internal.h"
 
+#define API_PRERESERVE_MAX ((size_t)16 << 20) /* bytes reserved from Content-Length */
+
 static const char *const api_ct_upload[] = {"text/csv", "application/json", NULL};
 static const char *const api_ct_json[] = {"application/json", NULL};
 
@@ -236,8 +238,12 @@ tw_status api_call_begin(api_app *app, const char *method, const char *url, api_
         return TW_OK;
     }
     if (r->body != API_BODY_NONE && c->req.content_length > 0) {
-        /* one allocation up front for the whole body */
-        if (api_buf_reserve(&c->req.body, (size_t)c->req.content_length) != TW_OK) {
+        /* one allocation up front for the body (up to a bound, so that a
+         * client announcing a big body and sending nothing holds little) */
+        size_t want = (size_t)c->req.content_length;
+        if (want > API_PRERESERVE_MAX)
+            want = API_PRERESERVE_MAX;
+        if (api_buf_reserve(&c->req.body, want) != TW_OK) {
             api_error(&c->res, 503, "out_of_memory", "cannot hold the request body", NULL);
             c->decided = 1;
             return TW_OK;
