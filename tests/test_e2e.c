@@ -319,7 +319,8 @@ typedef struct bad_case {
     int too_large;       /* pad the body past the 1 MiB cap */
     long status;
     const char *code;
-    int line_offset;     /* expected line = header line + offset; -1: not checked */
+    int line_offset;     /* expected line: 0 the header's, k the k-th data line's;
+                            -1 not checked, -2 line 1 */
     const char *column;  /* expected details.column, NULL: not checked */
 } bad_case;
 
@@ -396,14 +397,18 @@ START_TEST(test_malformed_uploads)
         h++;
     ck_assert_uint_lt(h + 20, nl);
     ck_assert_int_eq(strncmp(lines[h], "time,lat,lon", 12), 0);
+    size_t d0 = h + 1; /* first data line: comments may follow the header */
+    while (d0 < nl && lines[d0][0] == '#')
+        d0++;
+    ck_assert_uint_lt(d0 + 20, nl);
     for (size_t c = 0; c < sizeof bad_cases / sizeof bad_cases[0]; c++) {
         const bad_case *bc = &bad_cases[c];
         tw_bytes body = {0};
         if (bc->mut != M_EMPTY) {
             for (size_t i = 0; i < nl; i++) {
-                size_t row = i - h; /* 0 = header */
-                if (i < h) {
-                    put_line(&body, lines[i], -1, NULL, 0);
+                size_t row = i >= d0 ? i - d0 + 1 : 0; /* 1 = first data line */
+                if (lines[i][0] == '#') {
+                    put_line(&body, lines[i], -1, NULL, 0); /* comments verbatim */
                 } else if (bc->mut == M_NO_TIME) {
                     put_line(&body, lines[i], -1, NULL, 1);
                 } else if (bc->mut == M_BAD_CELL && row == 5) {
@@ -436,7 +441,10 @@ START_TEST(test_malformed_uploads)
         const cJSON *d = cJSON_GetObjectItemCaseSensitive(e, "details");
         ck_assert_msg(cJSON_IsObject(d), "%s: no details", bc->name);
         if (bc->line_offset >= 0 || bc->line_offset == -2) {
-            long want = bc->line_offset == -2 ? 1 : (long)(h + 1) + bc->line_offset;
+            /* the header's line for header errors, else the data line's */
+            long want = bc->line_offset == -2  ? 1
+                        : bc->line_offset == 0 ? (long)h + 1
+                                               : (long)d0 + bc->line_offset;
             ck_assert_msg(num(d, "line") == (double)want, "%s: line %g, want %ld", bc->name,
                           num(d, "line"), want);
         }
