@@ -347,9 +347,11 @@ static int unicycle(vehicle *v, const char *spec, double rider_kg, double aux_w)
     v->chain_efficiency = 1.0;
     v->curb_mass_kg = net_kg;
     v->payload_kg = rider_kg;
-    v->frontal_area_m2 = 0.55; /* upright rider, not published: CdA 0.55 m^2 assumed */
-    v->drag_coefficient = 1.0;
-    v->rolling_resistance = 0.02; /* small pneumatic tyre, assumed */
+    /* not published, assumed as tests/slow_doctor.c does: a standing rider's
+     * Cd A 0.9 x 0.6 m^2, small tyres' Crr 0.012 */
+    v->frontal_area_m2 = 0.6;
+    v->drag_coefficient = 0.9;
+    v->rolling_resistance = 0.012;
     v->air_density = 1.18;        /* summer, low altitude */
     v->aux_power_w = aux_w;       /* controller, balancing at rest, lights */
     v->nominal_voltage_v = volt;
