@@ -139,9 +139,11 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
                 eta_m = clamp_eta(s_m * e_m);
                 eta_i = clamp_eta(s_inv * e_i);
             }
-            const double p_m_loss = (1.0 - eta_m) * fabs(p_m) / eta_m;
+            /* one division for both reciprocals: 1/eta_m = eta_i / (eta_m eta_i) */
+            const double r_mi = 1.0 / (eta_m * eta_i);
+            const double p_m_loss = (1.0 - eta_m) * fabs(p_m) * (eta_i * r_mi);
             const double p_inv_out = p_m + p_m_loss;
-            const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) / eta_i;
+            const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) * (eta_m * r_mi);
             double p_bat = p_inv_out + p_inv_loss + p_aux;
             if (r_dc != 0.0) {
                 const double vb = volt && volt[n] > 0.0 ? volt[n] : v_nom;
