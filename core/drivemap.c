@@ -761,6 +761,14 @@ void drivemap_result_free(drivemap_result *r)
     free(r);
 }
 
+/* The profile fields an applied drive map changes (out->drive_map set). */
+static void apply_fields(const vehicle *veh, vehicle *out)
+{
+    out->has_drive_map = 1;
+    out->motor_map_scale = 1.0;
+    out->version = veh->version + 1;
+}
+
 tw_status drivemap_apply(const vehicle *veh, const drivemap_result *r, vehicle *out,
                          tw_error *err)
 {
@@ -768,9 +776,22 @@ tw_status drivemap_apply(const vehicle *veh, const drivemap_result *r, vehicle *
     tw_status st = drivemap_grid_to_effmap(&r->traction, &out->drive_map, err);
     if (st)
         return st;
-    out->has_drive_map = 1;
-    out->motor_map_scale = 1.0;
-    out->version = veh->version + 1;
+    apply_fields(veh, out);
+    return TW_OK;
+}
+
+tw_status drivemap_apply_json(const vehicle *veh, const cJSON *result, vehicle *out,
+                              tw_error *err)
+{
+    const cJSON *map = cJSON_IsObject(result) ? cJSON_GetObjectItemCaseSensitive(result, "map")
+                                              : NULL;
+    if (!cJSON_IsObject(map))
+        return tw_error_set(err, TW_EINVAL, 0, "map", "the drive-map result has no \"map\"");
+    *out = *veh;
+    tw_status st = effmap_from_json(&out->drive_map, map, "map", err);
+    if (st)
+        return st;
+    apply_fields(veh, out);
     return TW_OK;
 }
 

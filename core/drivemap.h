@@ -302,6 +302,12 @@ void drivemap_result_free(drivemap_result *r);
 tw_status drivemap_apply(const vehicle *veh, const drivemap_result *r, vehicle *out,
                          tw_error *err);
 
+/* The same from a result's JSON (drivemap_result_to_json, e.g. a stored job
+ * result): its "map" object is read as an effmap (torque_nm, speed_rpm,
+ * efficiency; other keys ignored). result is borrowed; OUT *out. */
+tw_status drivemap_apply_json(const vehicle *veh, const cJSON *result, vehicle *out,
+                              tw_error *err);
+
 /* The interfaces.md result shape {"map", "comparison", "validation"} plus
  * regen_map, regen_comparison, counts and options (docs/drivemap.md).
  * OUT *out, caller owns it (cJSON_Delete). */

@@ -804,10 +804,18 @@ START_TEST(test_json_and_apply)
          r->comparison.all.mean_abs_diff, 0.0);
     ck_assert(cJSON_IsNumber(cJSON_GetObjectItemCaseSensitive(val, "current_error_pct")));
     ck_assert(cJSON_IsNumber(cJSON_GetObjectItemCaseSensitive(val, "energy_error_pct")));
-    cJSON_Delete(o);
 
     vehicle *nv = malloc(sizeof *nv), *back = malloc(sizeof *back);
     tw_error err;
+    /* applied from the JSON (as the daemon does from a stored job result):
+     * the same map, point for point */
+    ck_assert_int_eq(drivemap_apply_json(&fx->veh, o, back, &err), TW_OK);
+    cJSON_Delete(o);
+    ck_assert(back->has_drive_map);
+    ck_assert_int_eq(back->drive_map.torque.n, r->traction.n_torque);
+    for (int i = 0; i < r->traction.n_torque; i++)
+        for (int j = 0; j < r->traction.n_speed; j++)
+            NEAR(effmap_at(&back->drive_map, i, j), r->traction.eff[IDX(i, j)], 1e-12);
     ck_assert_int_eq(drivemap_apply(&fx->veh, r, nv, &err), TW_OK);
     ck_assert(nv->has_drive_map);
     ck_assert_int_eq(nv->version, fx->veh.version + 1);
