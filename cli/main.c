@@ -20,11 +20,9 @@
 #include "sim.h"
 #include "synth.h"
 #include "tripio.h"
+#include "util.h"
 #include "vehicle.h"
 
-#define EXIT_BAD_INPUT 2
-#define READ_CHUNK 65536
-#define MAX_JSON_FILE (256u << 20) /* bytes, a JSON trip or profile file */
 
 static void usage(FILE *f)
 {
@@ -45,168 +43,6 @@ static void usage(FILE *f)
           "  upload FILE [--vehicle ID] [--payload-kg KG], trips, trip ID,\n"
           "  series ID [--csv], job ID [--wait], fleet\n",
           f);
-}
-
-/* "FILE:LINE: message" (LINE omitted when 0), returns EXIT_BAD_INPUT. */
-static int bad_input(const char *file, const tw_error *err)
-{
-    if (err->line > 0)
-        fprintf(stderr, "%s:%ld: %s\n", file, err->line, err->message);
-    else
-        fprintf(stderr, "%s: %s\n", file, err->message);
-    return EXIT_BAD_INPUT;
-}
-
-static int parse_double(const char *s, double *out)
-{
-    char *end;
-    errno = 0;
-    double x = strtod(s, &end);
-    if (end == s || *end != '\0' || errno == ERANGE || !isfinite(x))
-        return -1;
-    *out = x;
-    return 0;
-}
-
-/* Read a whole file (or stdin for "-") into a NUL-terminated heap buffer
- * (OUT *data, caller frees; OUT *len). */
-static int read_all(const char *path, char **data, size_t *len, size_t max)
-{
-    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
-    if (!f)
-        return -1;
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap + 1);
-    int rc = -1;
-    if (!buf)
-        goto out_close;
-    for (;;) {
-        if (n == cap) {
-            if (cap >= max)
-                goto out_free;
-            cap *= 2;
-            char *nb = realloc(buf, cap + 1);
-            if (!nb)
-                goto out_free;
-            buf = nb;
-        }
-        size_t got = fread(buf + n, 1, cap - n, f);
-        n += got;
-        if (got == 0)
-            break;
-    }
-    if (ferror(f))
-        goto out_free;
-    buf[n] = '\0';
-    *data = buf;
-    *len = n;
-    buf = NULL;
-    rc = 0;
-out_free:
-    free(buf);
-out_close:
-    if (f != stdin)
-        fclose(f);
-    return rc;
-}
-
-/* Load a vehicle profile file into *v (OUT), or the default when path NULL. */
-static int load_vehicle(const char *path, vehicle *v)
-{
-    if (!path) {
-        vehicle_default(v);
-        return 0;
-    }
-    char *text;
-    size_t len;
-    if (read_all(path, &text, &len, MAX_JSON_FILE) != 0) {
-        fprintf(stderr, "%s: cannot read: %s\n", path, strerror(errno));
-        return 1;
-    }
-    tw_error err;
-    tw_error_clear(&err);
-    tw_status st = vehicle_from_json_text(v, text, len, &err);
-    free(text);
-    if (st)
-        return bad_input(path, &err);
-    return 0;
-}
-
-/* Parse a trip file (CSV streamed in chunks, or JSON when it starts with
- * '{') into *raw (OUT). */
-static int load_trip(const char *path, trip_raw *raw, trip_meta *meta)
-{
-    tw_error err;
-    tw_error_clear(&err);
-    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
-        return 1;
-    }
-    char *chunk = malloc(READ_CHUNK);
-    tripio_csv *p = NULL;
-    int rc = 1;
-    tw_status st = TW_OK;
-    if (!chunk || tripio_csv_new(&p) != TW_OK)
-        goto out_free;
-    size_t got = fread(chunk, 1, READ_CHUNK, f);
-    size_t lead = 0;
-    while (lead < got && (chunk[lead] == ' ' || chunk[lead] == '\n' || chunk[lead] == '\r' ||
-                          chunk[lead] == '\t'))
-        lead++;
-    if (lead < got && chunk[lead] == '{') { /* columnar JSON */
-        size_t cap = READ_CHUNK, n = got;
-        char *all = chunk;
-        chunk = NULL;
-        while (got > 0) {
-            if (n == cap) {
-                if (cap >= MAX_JSON_FILE) {
-                    fprintf(stderr, "%s: larger than %u bytes\n", path, MAX_JSON_FILE);
-                    free(all);
-                    goto out_free;
-                }
-                char *nb = realloc(all, cap * 2);
-                if (!nb) {
-                    free(all);
-                    goto out_free;
-                }
-                all = nb;
-                cap *= 2;
-            }
-            got = fread(all + n, 1, cap - n, f);
-            n += got;
-        }
-        st = tripio_parse_json(all, n, raw, meta, &err);
-        free(all);
-    } else {
-        while (got > 0 && st == TW_OK) {
-            st = tripio_csv_feed(p, chunk, got, &err);
-            got = fread(chunk, 1, READ_CHUNK, f);
-        }
-        if (st == TW_OK)
-            st = tripio_csv_finish(p, raw, &err);
-    }
-    if (ferror(f)) {
-        fprintf(stderr, "%s: read error\n", path);
-        goto out_free;
-    }
-    rc = st ? bad_input(path, &err) : 0;
-out_free:
-    tripio_csv_free(p);
-    free(chunk);
-    if (f != stdin)
-        fclose(f);
-    return rc;
-}
-
-static void print_json(cJSON *o)
-{
-    char *s = cJSON_Print(o);
-    if (s) {
-        fputs(s, stdout);
-        fputc('\n', stdout);
-        cJSON_free(s);
-    }
 }
 
 static void print_metrics_text(const char *file, const trip_metrics *m, const trip_channels *ch)
@@ -247,7 +83,7 @@ static int cmd_simulate(int argc, char **argv)
         else if (strcmp(argv[i], "--series") == 0)
             series = 1;
         else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
                 fprintf(stderr, "tripwatt simulate: --payload-kg needs a number >= 0\n");
                 return EXIT_BAD_INPUT;
             }
@@ -273,10 +109,10 @@ static int cmd_simulate(int argc, char **argv)
     pipeline_result_init(&res);
     if (!veh)
         goto out_free;
-    rc = load_vehicle(vfile, veh);
+    rc = cli_load_vehicle(vfile, veh);
     if (rc)
         goto out_free;
-    rc = load_trip(file, &raw, &meta);
+    rc = cli_load_trip(file, &raw, &meta);
     if (rc)
         goto out_free;
     if (isnan(payload))
@@ -284,7 +120,7 @@ static int cmd_simulate(int argc, char **argv)
     tw_error err;
     tw_error_clear(&err);
     if (pipeline_run(&raw, veh, payload, &res, &err) != TW_OK) {
-        rc = bad_input(file, &err);
+        rc = cli_bad_input(file, &err);
         goto out_free;
     }
     if (series) {
@@ -305,7 +141,7 @@ static int cmd_simulate(int argc, char **argv)
             rc = 1;
             goto out_free;
         }
-        print_json(o);
+        cli_print_json(o);
         cJSON_Delete(o);
     } else {
         print_metrics_text(file, &res.metrics, &res.ch);
@@ -329,7 +165,7 @@ static int cmd_sweep(int argc, char **argv)
         else if (strcmp(argv[i], "--speeds") == 0 && i + 1 < argc)
             speeds = argv[++i];
         else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
                 fprintf(stderr, "tripwatt sweep: --payload-kg needs a number >= 0\n");
                 return EXIT_BAD_INPUT;
             }
@@ -343,7 +179,7 @@ static int cmd_sweep(int argc, char **argv)
     vehicle *veh = malloc(sizeof *veh);
     if (!veh)
         return 1;
-    int rc = load_vehicle(vfile, veh);
+    int rc = cli_load_vehicle(vfile, veh);
     if (rc) {
         free(veh);
         return rc;
@@ -385,17 +221,11 @@ static int cmd_sweep(int argc, char **argv)
         p = *end ? end + 1 : end;
     }
     if (json)
-        print_json(root);
+        cli_print_json(root);
 out_free:
     cJSON_Delete(root);
     free(veh);
     return rc;
-}
-
-static int stdout_sink(void *ctx, const char *data, size_t len)
-{
-    (void)ctx;
-    return fwrite(data, 1, len, stdout) == len ? 0 : -1;
 }
 
 static int cmd_synth(int argc, char **argv)
@@ -426,7 +256,7 @@ static int cmd_synth(int argc, char **argv)
         } else if (strcmp(a, "--effect") == 0) {
             const char *eq = strchr(val, '=');
             char name[64];
-            if (!eq || (size_t)(eq - val) >= sizeof name || parse_double(eq + 1, &x) != 0) {
+            if (!eq || (size_t)(eq - val) >= sizeof name || cli_parse_double(eq + 1, &x) != 0) {
                 fprintf(stderr, "tripwatt synth: --effect takes PARAM=VALUE (e.g. inertial_mass_kg=20)\n");
                 return EXIT_BAD_INPUT;
             }
@@ -448,7 +278,7 @@ static int cmd_synth(int argc, char **argv)
             if (w > 0 && (size_t)w < sizeof effects_text - eff_len)
                 eff_len += (size_t)w;
         } else if (strcmp(a, "--start") == 0) {
-            if (parse_double(val, &o.start_epoch_s) != 0 &&
+            if (cli_parse_double(val, &o.start_epoch_s) != 0 &&
                 tripio_parse_iso8601(val, strlen(val), &o.start_epoch_s) != TW_OK) {
                 fprintf(stderr, "tripwatt synth: --start takes ISO 8601 or epoch seconds\n");
                 return EXIT_BAD_INPUT;
@@ -465,7 +295,7 @@ static int cmd_synth(int argc, char **argv)
                 fprintf(stderr, "tripwatt synth: unexpected argument '%s'\n", a);
                 return EXIT_BAD_INPUT;
             }
-            if (parse_double(val, dst) != 0) {
+            if (cli_parse_double(val, dst) != 0) {
                 fprintf(stderr, "tripwatt synth: %s needs a number\n", a);
                 return EXIT_BAD_INPUT;
             }
@@ -482,7 +312,7 @@ static int cmd_synth(int argc, char **argv)
     vehicle *veh = malloc(sizeof *veh);
     if (!veh)
         return 1;
-    int rc = load_vehicle(vfile, veh);
+    int rc = cli_load_vehicle(vfile, veh);
     if (rc) {
         free(veh);
         return rc;
@@ -510,7 +340,7 @@ static int cmd_synth(int argc, char **argv)
              truth.base_wh_per_km);
     snprintf(c2, sizeof c2, "hidden effects:%s", eff_len ? effects_text : " none");
     const char *comments[] = {c0, c1, c2};
-    st = tripio_write_csv(&raw, comments, 3, stdout_sink, NULL);
+    st = tripio_write_csv(&raw, comments, 3, cli_stdout_sink, NULL);
     trip_raw_free(&raw);
     if (st || fflush(stdout) != 0) {
         fprintf(stderr, "tripwatt synth: write error\n");
@@ -548,12 +378,12 @@ static int cmd_sensitivity(int argc, char **argv)
         else if (strcmp(argv[i], "--params") == 0 && i + 1 < argc)
             snprintf(plist, sizeof plist, "%s", argv[++i]);
         else if (strcmp(argv[i], "--delta") == 0 && i + 1 < argc) {
-            if (parse_double(argv[++i], &delta) != 0) {
+            if (cli_parse_double(argv[++i], &delta) != 0) {
                 fprintf(stderr, "tripwatt sensitivity: --delta needs a number\n");
                 return EXIT_BAD_INPUT;
             }
         } else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
                 fprintf(stderr, "tripwatt sensitivity: --payload-kg needs a number >= 0\n");
                 return EXIT_BAD_INPUT;
             }
@@ -586,13 +416,13 @@ static int cmd_sensitivity(int argc, char **argv)
     trip_raw_init(&raw);
     if (!veh || !rows)
         goto out_free;
-    if ((rc = load_vehicle(vfile, veh)) != 0 || (rc = load_trip(file, &raw, &meta)) != 0)
+    if ((rc = cli_load_vehicle(vfile, veh)) != 0 || (rc = cli_load_trip(file, &raw, &meta)) != 0)
         goto out_free;
     tw_error err;
     tw_error_clear(&err);
     if (analysis_sensitivity(veh, &raw, isnan(payload) ? meta.payload_kg : payload, names, n,
                              delta, rows, &err) != TW_OK) {
-        rc = bad_input(file, &err);
+        rc = cli_bad_input(file, &err);
         goto out_free;
     }
     analysis_sensitivity_sort(rows, n);
@@ -601,7 +431,7 @@ static int cmd_sensitivity(int argc, char **argv)
         cJSON *arr = o ? cJSON_AddArrayToObject(o, "rows") : NULL;
         rc = !arr || analysis_sensitivity_json(file, rows, n, arr) != TW_OK;
         if (!rc)
-            print_json(o);
+            cli_print_json(o);
         cJSON_Delete(o);
         goto out_free;
     }
@@ -633,7 +463,7 @@ static int cmd_scenarios(int argc, char **argv)
         else if (strcmp(argv[i], "--scenarios") == 0 && i + 1 < argc)
             snprintf(slist, sizeof slist, "%s", argv[++i]);
         else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
                 fprintf(stderr, "tripwatt scenarios: --payload-kg needs a number >= 0\n");
                 return EXIT_BAD_INPUT;
             }
@@ -668,7 +498,7 @@ static int cmd_scenarios(int argc, char **argv)
     pipeline_result_init(&res);
     if (!veh || !arr)
         goto out_free;
-    if ((rc = load_vehicle(vfile, veh)) != 0)
+    if ((rc = cli_load_vehicle(vfile, veh)) != 0)
         goto out_free;
     if (!json)
         printf("%-24s %-12s %12s %12s %12s %9s\n", "trip", "scenario", "base Wh/km", "Wh/km",
@@ -679,17 +509,17 @@ static int cmd_scenarios(int argc, char **argv)
         trip_raw_init(&raw);
         tw_error err;
         tw_error_clear(&err);
-        rc = load_trip(files[f], &raw, &meta);
+        rc = cli_load_trip(files[f], &raw, &meta);
         double pl = isnan(payload) ? meta.payload_kg : payload;
         if (!rc && pipeline_run(&raw, veh, pl, &res, &err) != TW_OK)
-            rc = bad_input(files[f], &err);
+            rc = cli_bad_input(files[f], &err);
         trip_raw_free(&raw);
         if (rc)
             goto out_free;
         for (size_t s = 0; s < n_sc; s++) {
             scenario_row row;
             if (analysis_scenario_run(veh, &res.ch, pl, &sc[s], &row, &err) != TW_OK) {
-                rc = bad_input(files[f], &err);
+                rc = cli_bad_input(files[f], &err);
                 goto out_free;
             }
             if (analysis_scenario_json(files[f], &row, arr) != TW_OK) {
@@ -703,19 +533,13 @@ static int cmd_scenarios(int argc, char **argv)
         }
     }
     if (json)
-        print_json(o);
+        cli_print_json(o);
     rc = 0;
 out_free:
     pipeline_result_free(&res);
     cJSON_Delete(o);
     free(veh);
     return rc;
-}
-
-static int sink_stdout(void *ctx, const char *data, size_t len)
-{
-    (void)ctx;
-    return fwrite(data, 1, len, stdout) == len ? 0 : -1;
 }
 
 /* tripwatt diagnose --vehicle F TRIP... [--holdout TRIP...] [--payload-kg KG]
@@ -755,7 +579,7 @@ static int cmd_diagnose(int argc, char **argv)
                 return EXIT_BAD_INPUT;
             }
         } else if (strcmp(a, "--payload-kg") == 0 && i + 1 < argc) {
-            if (parse_double(argv[++i], &payload) != 0 || payload < 0) {
+            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
                 fprintf(stderr, "tripwatt diagnose: --payload-kg needs a number >= 0\n");
                 return EXIT_BAD_INPUT;
             }
@@ -780,12 +604,12 @@ static int cmd_diagnose(int argc, char **argv)
     size_t loaded = 0;
     if (!veh || !cal)
         goto out_free;
-    if ((rc = load_vehicle(vfile, veh)) != 0)
+    if ((rc = cli_load_vehicle(vfile, veh)) != 0)
         goto out_free;
     for (; loaded < n; loaded++) {
         trip_meta meta = {.payload_kg = NAN};
         trip_raw_init(&raws[loaded]);
-        if ((rc = load_trip(trips[loaded].id, &raws[loaded], &meta)) != 0) {
+        if ((rc = cli_load_trip(trips[loaded].id, &raws[loaded], &meta)) != 0) {
             trip_raw_free(&raws[loaded]);
             goto out_free;
         }
@@ -801,9 +625,9 @@ static int cmd_diagnose(int argc, char **argv)
         goto out_free;
     }
     if (json)
-        print_json(report);
+        cli_print_json(report);
     else
-        doctor_format_text(report, sink_stdout, NULL);
+        doctor_format_text(report, cli_stdout_sink, NULL);
     if (apply_out) {
         cJSON *pj = NULL;
         FILE *f = fopen(apply_out, "w");
@@ -846,7 +670,7 @@ static int cmd_vehicle(int argc, char **argv)
     vehicle_default(veh);
     int rc = vehicle_to_json(veh, &o) == TW_OK ? 0 : 1;
     if (!rc)
-        print_json(o);
+        cli_print_json(o);
     cJSON_Delete(o);
     free(veh);
     return rc;
