@@ -714,11 +714,12 @@ START_TEST(test_synth_holdout_energy)
     ck_assert_uint_eq(r->n_holdout, 2);
     ck_assert_uint_eq(r->validation.trips, 2);
     for (int t = 0; t < 2; t++) {
-        fprintf(stderr, "drivemap: held-out trip %d energy error %+.2f %% (current maps %+.2f %%), "
-                "current error %.2f %%\n",
+        fprintf(stderr, "drivemap: held-out trip %d energy error %+.2f %% (true maps %+.2f %%), "
+                "current error %.2f %% (true maps %.2f %%)\n",
                 t, r->holdout_checks[t].energy_error_pct,
                 r->holdout_checks_current[t].energy_error_pct,
-                r->holdout_checks[t].current_error_pct);
+                r->holdout_checks[t].current_error_pct,
+                r->holdout_checks_current[t].current_error_pct);
         ck_assert_msg(fabs(r->holdout_checks[t].energy_error_pct) < 2.0,
                       "held-out trip %d energy error %.3f %%", t,
                       r->holdout_checks[t].energy_error_pct);
