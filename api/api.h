@@ -14,6 +14,7 @@
 #define TW_API_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "api_stats.h"
 #include "status.h"
@@ -86,5 +87,9 @@ const api_response *api_call_peek(const api_call *c);
 int api_call_route(const api_call *c);
 
 void api_call_free(api_call *c); /* NULL no-op */
+
+/* The JSON text of job id as GET /v1/jobs/{id} answers it (the body of a job
+ * webhook). OUT *out (cJSON_free). TW_ENOENT when there is no such job. */
+tw_status api_job_json_text(store *s, int64_t id, char **out, tw_error *err);
 
 #endif /* TW_API_H */

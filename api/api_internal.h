@@ -140,6 +140,32 @@ void api_trips_simulate(api_req *req, api_response *res);
 void api_jobs_get(api_req *req, api_response *res);
 void api_fleet_summary(api_req *req, api_response *res);
 
+void api_sensitivity_post(api_req *req, api_response *res);
+void api_scenarios_post(api_req *req, api_response *res);
+void api_scenarios_get(api_req *req, api_response *res);
+void api_sweeps_post(api_req *req, api_response *res);
+void api_diagnose_post(api_req *req, api_response *res);
+void api_diagnose_apply(api_req *req, api_response *res);
+void api_drive_maps_post(api_req *req, api_response *res);
+void api_drive_maps_apply(api_req *req, api_response *res);
+void api_reports_nightly(api_req *req, api_response *res);
+
+/* A job as GET /v1/jobs/{id} shows it. OUT *out (cJSON_Delete). */
+struct store_job;
+tw_status api_job_to_json(const struct store_job *j, cJSON **out);
+/* Answer the job of path parameter 0 when its kind is kind (NULL: any). */
+void api_jobs_answer(api_req *req, api_response *res, const char *kind);
+/* A vehicle version as the API shows it (full: with the profile). OUT *out. */
+struct store_vehicle_row;
+tw_status api_vehicle_json(const struct store_vehicle_row *row, int full, cJSON **out);
+
+/* Request bodies documented in the OpenAPI description, by route name. */
+typedef struct api_body_doc {
+    const char *route;
+    const char *description;
+} api_body_doc;
+extern const api_body_doc api_body_docs[]; /* {NULL, NULL} ended */
+
 /* The OpenAPI 3.1 document of the router table (OUT *out, caller owns). */
 tw_status api_openapi_build(cJSON **out);
 

@@ -141,6 +141,10 @@ static cJSON *api_openapi_operation(const api_route *r)
         cJSON *c = rb ? cJSON_AddObjectToObject(rb, "content") : NULL;
         if (!c || !cJSON_AddBoolToObject(rb, "required", 1))
             goto out_delete;
+        for (const api_body_doc *d = api_body_docs; d->route; d++)
+            if (strcmp(d->route, r->name) == 0 &&
+                !cJSON_AddStringToObject(rb, "description", d->description))
+                goto out_delete;
         for (const char *const *ct = r->content_types; *ct; ct++) {
             cJSON *m = cJSON_AddObjectToObject(c, *ct);
             cJSON *s = m ? cJSON_AddObjectToObject(m, "schema") : NULL;

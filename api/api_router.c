@@ -34,6 +34,34 @@ static const api_param api_q_fleet[] = {
     {"group_by", "string", "vehicle (default) or day"},
     {NULL, NULL, NULL}};
 
+static const api_param api_q_nightly[] = {
+    {"date", "string", "the day, YYYY-MM-DD (UTC; default: yesterday)"},
+    {"format", "string", "json (default) or csv (same as Accept: text/csv)"},
+    {NULL, NULL, NULL}};
+
+/* Request bodies, for the OpenAPI description (docs/api.md has the detail). */
+const api_body_doc api_body_docs[] = {
+    {"vehicles_post", "a vehicle profile (interfaces.md section 2)"},
+    {"trips_post", "a trip log: CSV or columnar JSON (interfaces.md section 1)"},
+    {"sensitivity_post",
+     "{\"trip\": ID, \"parameters\": [names] (default: paper 000 Table 5's sprocket_ratio, "
+     "wheel_radius_m, drag_coefficient, inverter_map_scale, motor_map_scale), \"delta\": 0.1 "
+     "(0 < delta <= 0.5), \"callback_url\": optional http(s) URL}"},
+    {"scenarios_post",
+     "{\"trips\": [IDs], \"scenarios\": [\"hilly\" | \"passenger\" | \"low_drag\" | "
+     "\"gravel\" | {\"name\", \"overrides\": {param: value}}] (default: the four built-ins), "
+     "\"callback_url\"?}"},
+    {"sweeps_post",
+     "{\"vehicle\": ID (roam-air), \"payload_kg\": kg (the vehicle's), \"speeds_kmh\": "
+     "[speeds] (10, 20, ..., 100)}"},
+    {"diagnose_post",
+     "{\"vehicle\": ID (default: the first trip's), \"trips\": [IDs] (1..64), "
+     "\"holdout\": [IDs] (default: leave-one-trip-out), \"callback_url\"?}"},
+    {"drive_maps_post",
+     "{\"vehicle\": ID, \"trips\": [IDs], \"holdout\": [IDs], \"torque_step_nm\": 5, "
+     "\"speed_step_rpm\": 250, \"callback_url\"?}"},
+    {NULL, NULL}};
+
 /* Every route of the API. /metrics and the OpenAPI document are generated
  * from this table; tests/test_api_router.c keeps them in step. */
 const api_route api_routes[] = {
@@ -69,6 +97,32 @@ const api_route api_routes[] = {
      api_jobs_get, API_BODY_NONE, NULL, NULL, NULL, 200, NULL, NULL},
     {"GET", "/v1/fleet/summary", "fleet_summary", "Wh/km simulated and measured per group",
      api_fleet_summary, API_BODY_NONE, NULL, NULL, NULL, 200, NULL, api_q_fleet},
+    {"GET", "/v1/reports/nightly", "reports_nightly",
+     "One day's trips per vehicle, outliers and the latest scenarios (Accept: text/csv gives CSV)",
+     api_reports_nightly, API_BODY_NONE, NULL, NULL, NULL, 200, NULL, api_q_nightly},
+    {"POST", "/v1/sensitivity", "sensitivity_post",
+     "Queue a one-at-a-time sensitivity analysis of one trip (tornado rows)",
+     api_sensitivity_post, API_BODY_JSON, NULL, NULL, NULL, 202, api_ct_json, NULL},
+    {"POST", "/v1/scenarios", "scenarios_post",
+     "Queue riding scenarios on trips against the flat-road baseline", api_scenarios_post,
+     API_BODY_JSON, NULL, NULL, NULL, 202, api_ct_json, NULL},
+    {"GET", "/v1/scenarios/{id}", "scenarios_get", "A scenarios job (by job id) with its rows",
+     api_scenarios_get, API_BODY_NONE, NULL, NULL, NULL, 200, NULL, NULL},
+    {"POST", "/v1/sweeps/constant-speed", "sweeps_post",
+     "Constant-speed sweep: Wh/km, motor rpm and torque, efficiencies (answered directly)",
+     api_sweeps_post, API_BODY_JSON, NULL, NULL, NULL, 200, api_ct_json, NULL},
+    {"POST", "/v1/diagnose", "diagnose_post",
+     "Queue the model doctor on a vehicle's trips (the discrepancy report)", api_diagnose_post,
+     API_BODY_JSON, NULL, NULL, NULL, 202, api_ct_json, NULL},
+    {"POST", "/v1/diagnose/{id}/apply", "diagnose_apply",
+     "Make a diagnose job's named effects the vehicle's new profile version", api_diagnose_apply,
+     API_BODY_NONE, NULL, NULL, NULL, 201, NULL, NULL},
+    {"POST", "/v1/drive-maps/estimate", "drive_maps_post",
+     "Queue an on-road drive-map estimate (paper 001) with comparison and validation",
+     api_drive_maps_post, API_BODY_JSON, NULL, NULL, NULL, 202, api_ct_json, NULL},
+    {"POST", "/v1/drive-maps/{id}/apply", "drive_maps_apply",
+     "Make a drive-map job's estimated map part of the vehicle's new profile version",
+     api_drive_maps_apply, API_BODY_NONE, NULL, NULL, NULL, 201, NULL, NULL},
 };
 const size_t api_routes_count = sizeof api_routes / sizeof api_routes[0];
 

@@ -12,7 +12,7 @@
 
 /* The profile of row as the API shows it: the stored JSON with id, name,
  * version and created_at set. OUT *out. */
-static tw_status api_vehicle_json(const store_vehicle_row *row, int full, cJSON **out)
+tw_status api_vehicle_json(const store_vehicle_row *row, int full, cJSON **out)
 {
     cJSON *o = full && row->profile_json ? cJSON_ParseWithLength(row->profile_json,
                                                                  strlen(row->profile_json))

@@ -14,10 +14,11 @@
 const char *srv_config_usage(void)
 {
     return "usage: tripwattd [--listen ADDR:PORT] [--db PATH] [--workers N] [--http-threads N]\n"
-           "                 [--log-level debug|info|warn|error] [--max-upload-mb N] --no-auth\n"
+           "                 [--log-level debug|info|warn|error] [--max-upload-mb N]\n"
+           "                 [--webhook-secret S] --no-auth\n"
            "Each flag is also an environment variable: TRIPWATT_LISTEN, TRIPWATT_DB,\n"
            "TRIPWATT_WORKERS, TRIPWATT_HTTP_THREADS, TRIPWATT_LOG_LEVEL, TRIPWATT_MAX_UPLOAD_MB,\n"
-           "TRIPWATT_NO_AUTH=1. Until authentication exists tripwattd runs only with --no-auth\n"
+           "TRIPWATT_WEBHOOK_SECRET, TRIPWATT_NO_AUTH=1. Until authentication exists tripwattd runs only with --no-auth\n"
            "and on a loopback address.\n";
 }
 
@@ -113,6 +114,13 @@ static tw_status srv_config_set(srv_config *c, const char *name, const char *val
         c->max_upload_bytes = (size_t)v << 20;
         return TW_OK;
     }
+    if (strcmp(name, "webhook-secret") == 0) {
+        if (strlen(value) >= sizeof c->webhook_secret)
+            return tw_error_set(err, TW_EINVAL, 0, NULL, "--webhook-secret: at most %zu bytes",
+                                sizeof c->webhook_secret - 1);
+        snprintf(c->webhook_secret, sizeof c->webhook_secret, "%s", value);
+        return TW_OK;
+    }
     return tw_error_set(err, TW_EINVAL, 0, NULL, "unknown option --%s", name);
 }
 
@@ -122,7 +130,8 @@ tw_status srv_config_parse(int argc, char **argv, srv_config *c, tw_error *err)
         const char *flag, *env;
     } vars[] = {{"listen", "TRIPWATT_LISTEN"},         {"db", "TRIPWATT_DB"},
                 {"workers", "TRIPWATT_WORKERS"},       {"http-threads", "TRIPWATT_HTTP_THREADS"},
-                {"log-level", "TRIPWATT_LOG_LEVEL"},   {"max-upload-mb", "TRIPWATT_MAX_UPLOAD_MB"}};
+                {"log-level", "TRIPWATT_LOG_LEVEL"},   {"max-upload-mb", "TRIPWATT_MAX_UPLOAD_MB"},
+                {"webhook-secret", "TRIPWATT_WEBHOOK_SECRET"}};
     tw_status st;
     long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
     memset(c, 0, sizeof *c);

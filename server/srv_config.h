@@ -9,6 +9,7 @@
  *   --no-auth            TRIPWATT_NO_AUTH=1     required until authentication
  *                                               exists; loopback addresses only
  *   --max-upload-mb N    TRIPWATT_MAX_UPLOAD_MB 64
+ *   --webhook-secret S   TRIPWATT_WEBHOOK_SECRET  (none: callbacks go unsigned)
  */
 #ifndef TW_SRV_CONFIG_H
 #define TW_SRV_CONFIG_H
@@ -31,6 +32,7 @@ typedef struct srv_config {
     unsigned per_ip_limit;    /* connections per client address */
     unsigned conn_timeout_s;  /* idle connection timeout, s */
     size_t conn_memory_bytes; /* libmicrohttpd memory per connection */
+    char webhook_secret[256]; /* HMAC-SHA256 key of job callbacks, "" = unsigned */
     int job_delay_ms;         /* test hook TRIPWATT_TEST_JOB_DELAY_MS: wait before each job */
     int help;                 /* --help was given */
 } srv_config;

@@ -14,6 +14,10 @@
 
 static const srv_job_kind srv_job_kinds[] = {
     {"simulate", srv_job_simulate},
+    {"sensitivity", srv_job_sensitivity}, /* srv_analyses.c */
+    {"scenarios", srv_job_scenarios},
+    {"diagnose", srv_job_diagnose},
+    {"drive_map", srv_job_drive_map},
 };
 
 srv_job_fn srv_jobs_find(const char *kind)

@@ -36,4 +36,20 @@ srv_job_fn srv_jobs_find(const char *kind);
  * job's completion. */
 tw_status srv_job_simulate(store *s, const store_job *job, const srv_job_env *env, tw_error *err);
 
+/* The analyses (srv_analyses.c); params_json as the API queued it, result
+ * the interfaces.md shape; no trip (trip_id 0).
+ * `sensitivity`: {"trip", "parameters", "delta"} -> {"trip", "vehicle",
+ *   "vehicle_version", "delta", "rows"} (tornado order); progress per parameter.
+ * `scenarios`: {"trips", "scenarios"} -> {"rows"}; progress per trip.
+ * `diagnose`: {"vehicle", "trips", "holdout"} -> the discrepancy report with
+ *   "vehicle" and "vehicle_version" (the profile it diagnosed).
+ * `drive_map`: {"vehicle", "trips", "holdout", "torque_step_nm",
+ *   "speed_step_rpm"} -> drivemap_result_to_json with "vehicle",
+ *   "vehicle_version"; progress per trip simulated. */
+tw_status srv_job_sensitivity(store *s, const store_job *job, const srv_job_env *env,
+                              tw_error *err);
+tw_status srv_job_scenarios(store *s, const store_job *job, const srv_job_env *env, tw_error *err);
+tw_status srv_job_diagnose(store *s, const store_job *job, const srv_job_env *env, tw_error *err);
+tw_status srv_job_drive_map(store *s, const store_job *job, const srv_job_env *env, tw_error *err);
+
 #endif /* TW_SRV_JOBS_H */

@@ -102,6 +102,11 @@
     XX(JOB_GET,                                                                             \
        "SELECT id, kind, status, progress, trip_id, attempts, created_at, started_at, "     \
        "finished_at, params_json, result_json, error_json FROM jobs WHERE id = ?1")         \
+    XX(JOB_LATEST_KIND,                                                                     \
+       "SELECT id, kind, status, progress, trip_id, attempts, created_at, started_at, "     \
+       "finished_at, params_json, result_json, error_json FROM jobs "                       \
+       "WHERE kind = ?1 AND status = 'succeeded' AND (?2 IS NULL OR finished_at < ?2) "     \
+       "ORDER BY finished_at DESC, id DESC LIMIT 1")                                        \
     XX(JOB_PROGRESS,                                                                        \
        "UPDATE jobs SET progress = ?2 WHERE id = ?1 AND status = 'running'")                \
     XX(JOB_FAIL,                                                                            \

@@ -308,6 +308,38 @@ out_reset:
     return ret;
 }
 
+tw_status store_job_latest(store *s, const char *kind, double before_s, store_job *out,
+                           int *found, tw_error *err)
+{
+    sqlite3_stmt *st = NULL;
+    tw_status ret = store_stmt(s, STORE_SQL_JOB_LATEST_KIND, &st, err);
+    if (ret != TW_OK)
+        return ret;
+    *found = 0;
+    int rc = sqlite3_bind_text(st, 1, kind, -1, SQLITE_TRANSIENT);
+    if (rc == SQLITE_OK)
+        rc = isnan(before_s) ? sqlite3_bind_null(st, 2) : sqlite3_bind_double(st, 2, before_s);
+    if (rc != SQLITE_OK) {
+        ret = store_fail(s, rc, "bind job", err);
+        goto out_reset;
+    }
+    rc = sqlite3_step(st);
+    if (rc == SQLITE_DONE)
+        goto out_reset;
+    if (rc != SQLITE_ROW) {
+        ret = store_fail(s, rc, "read job", err);
+        goto out_reset;
+    }
+    store_job_init(out);
+    if ((ret = store_job_read(st, out, err)) != TW_OK)
+        store_job_cleanup(out);
+    else
+        *found = 1;
+out_reset:
+    store_stmt_done(st);
+    return ret;
+}
+
 tw_status store_job_counts(store *s, int64_t *counts, tw_error *err)
 {
     sqlite3_stmt *st = NULL;

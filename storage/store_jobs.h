@@ -75,6 +75,11 @@ tw_status store_job_recover(store *s, int64_t *n, tw_error *err);
 /* Job id. OUT *out; TW_ENOENT when missing. */
 tw_status store_job_get(store *s, int64_t id, store_job *out, tw_error *err);
 
+/* The most recently finished succeeded job of kind, finished before
+ * before_s (NaN = any time). OUT *out and *found (0: none; *out untouched). */
+tw_status store_job_latest(store *s, const char *kind, double before_s, store_job *out,
+                           int *found, tw_error *err);
+
 /* Jobs per state (OUT counts[STORE_JOB_STATE_COUNT]). */
 tw_status store_job_counts(store *s, int64_t *counts, tw_error *err);
 
