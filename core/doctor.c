@@ -737,7 +737,7 @@ out_free:
 
 /* ---- residual bins (step 1, "where") ----------------------------------- */
 
-enum { BIN_N = 18 };
+enum { BIN_N = 18, WHERE_MAX = 8 }; /* bins; plain-words lines at most */
 static const char *const bin_names[BIN_N] = {
     "standing still",
     "moving below 20 km/h",
@@ -836,7 +836,22 @@ static tw_status residual_bins(doctor_ctx *c, dview *views, size_t nv, const dou
     double rho = s0 > 0.0 ? s1 / s0 : 0.0;
     rho = rho < 0.0 ? 0.0 : (rho > 0.999 ? 0.999 : rho);
     const double eff = (1.0 - rho) / (1.0 + rho); /* n_eff / n */
-    for (int b = 0; b < BIN_N; b++) {
+    /* the significant bins go to `where` largest mean first */
+    int order[BIN_N], n_sig = 0;
+    for (int b = 0; b < BIN_N; b++)
+        order[b] = b;
+    for (int a = 1; a < BIN_N; a++) /* insertion sort by |mean|, descending */
+        for (int q = a; q > 0; q--) {
+            double ma = acc[order[q]].n > 0 ? fabs(acc[order[q]].sum / acc[order[q]].n) : 0.0;
+            double mb = acc[order[q - 1]].n > 0 ? fabs(acc[order[q - 1]].sum / acc[order[q - 1]].n) : 0.0;
+            if (ma <= mb)
+                break;
+            int tmp = order[q];
+            order[q] = order[q - 1];
+            order[q - 1] = tmp;
+        }
+    for (int ob = 0; ob < BIN_N; ob++) {
+        const int b = order[ob];
         if (acc[b].n < 2.0)
             continue;
         double mean = acc[b].sum / acc[b].n;
@@ -853,8 +868,9 @@ static tw_status residual_bins(doctor_ctx *c, dview *views, size_t nv, const dou
             !cJSON_AddNumberToObject(o, "mean_residual_w", mean) ||
             !cJSON_AddNumberToObject(o, "t", tstat) || !cJSON_AddBoolToObject(o, "significant", sig))
             return TW_ENOMEM;
-        if (!sig || !where)
+        if (!sig || !where || n_sig >= WHERE_MAX)
             continue;
+        n_sig++;
         char text[200];
         snprintf(text, sizeof text, "%s: the model %s by %.0f W on average", bin_names[b],
                  mean > 0.0 ? "under-predicts" : "over-predicts", fabs(mean));
@@ -1102,11 +1118,33 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
     }
     /* final metrics with only the named effects (what apply would give) */
     double theta_named[NE_MAX];
+    int named_set[KMAX], kn = 0;
+    unsigned named_mask = 0;
     memcpy(theta_named, theta0, c->ne * sizeof *theta_named);
     for (int i = 0; i < r->n_steps; i++)
-        if (!r->steps[i].ambiguous && !r->steps[i].fragile)
+        if (!r->steps[i].ambiguous && !r->steps[i].fragile) {
             theta_named[r->steps[i].effect] = r->steps[i].value;
-    fit_eval *use = &ev1;
+            named_set[kn++] = r->steps[i].effect;
+            named_mask |= 1u << r->steps[i].effect;
+        }
+    fit_eval *use = &ev1, evn;
+    if (kn < k && !c->has_explicit_holdout) {
+        /* some steps are not named: the cross-validated held-out figures
+         * must be those of the named effects alone, as the fitting ones are
+         * (ev1 holds the model with every step, ambiguous ones included) */
+        if ((st = compute_state(c, views, nv, theta_named, named_mask, err)))
+            goto out_free;
+        stats_build(c, views, nv, s);
+        evaluate(c, s, named_set, 0, &evn);
+        fit_eval evk_named;
+        evaluate(c, s, named_set, kn, &evk_named);
+        if (kn > 0 && evk_named.ok) {
+            evn.cv_rss = evk_named.cv_rss;
+            evn.cv_n = evk_named.cv_n;
+            evn.cv_err_pct = evk_named.cv_err_pct;
+        }
+        use = &evn;
+    }
     if ((st = metrics_block(c, views, nv, theta_named, use, report, "final", err)))
         goto out_free;
     cJSON *where_after = cJSON_AddArrayToObject(report, "where_after");
