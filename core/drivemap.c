@@ -77,6 +77,7 @@ int drivemap_quantize(double x, double step)
     return (int)floor(x / step + 0.5);
 }
 
+/* qsort order of doubles, ascending. */
 static int cmp_double(const void *pa, const void *pb)
 {
     double a = *(const double *)pa, b = *(const double *)pb;
@@ -619,6 +620,7 @@ void drivemap_compare_values(const drivemap_grid *est, const double *ref, const 
     summarize(c, est->n_torque, est->n_speed, samples, o);
 }
 
+/* The simulator's efficiency clamp [0.05, 0.99] (model.md 3.7). */
 static double clamp_eta(double x)
 {
     return x < SIM_ETA_MIN ? SIM_ETA_MIN : x > SIM_ETA_MAX ? SIM_ETA_MAX : x;
@@ -877,6 +879,7 @@ static cJSON *add_num(cJSON *o, const char *key, double x)
     return isfinite(x) ? cJSON_AddNumberToObject(o, key, x) : cJSON_AddNullToObject(o, key);
 }
 
+/* JSON name of a drivemap_source (static storage). */
 static const char *source_name(unsigned char s)
 {
     switch (s) {
@@ -891,8 +894,8 @@ static const char *source_name(unsigned char s)
     }
 }
 
-/* Rows of a per-grid-point quantity: kind 0 doubles (null when NaN), 1 ints,
- * 2 source names. Adds key to o. */
+/* o[key] = one row per torque value of a per-grid-point quantity: doubles d
+ * (null when NaN), else ints n, else source names s. -1 on failure. */
 static int add_rows(cJSON *o, const char *key, const drivemap_grid *g, const double *d,
                     const int *n, const unsigned char *s)
 {
@@ -919,6 +922,7 @@ static int add_rows(cJSON *o, const char *key, const drivemap_grid *g, const dou
     return 0;
 }
 
+/* Add key: [v[0], ..., v[n-1]] to o; -1 on allocation failure. */
 static int add_axis(cJSON *o, const char *key, const double *v, int n)
 {
     cJSON *a = cJSON_AddArrayToObject(o, key);
@@ -963,6 +967,7 @@ fail_delete:
     return TW_ENOMEM;
 }
 
+/* The statistics of d into o[key] (key NULL: into o itself); -1 on failure. */
 static int add_diff(cJSON *o, const char *key, const drivemap_diff *d)
 {
     cJSON *x = key ? cJSON_AddObjectToObject(o, key) : o;
@@ -974,6 +979,7 @@ static int add_diff(cJSON *o, const char *key, const drivemap_diff *d)
     return 0;
 }
 
+/* root[key] = a comparison with its classes and difference map; -1 on failure. */
 static int add_comparison(cJSON *root, const char *key, const drivemap_comparison *c,
                           const drivemap_grid *g, const char *reference)
 {
@@ -986,6 +992,7 @@ static int add_comparison(cJSON *root, const char *key, const drivemap_compariso
     return 0;
 }
 
+/* The figures of a validation into o; -1 on failure. */
 static int add_validation(cJSON *o, const drivemap_validation *v)
 {
     if (!add_num(o, "current_error_pct", v->current_error_pct) ||
@@ -997,6 +1004,7 @@ static int add_validation(cJSON *o, const drivemap_validation *v)
     return 0;
 }
 
+/* root["counts"] = the sample accounting; -1 on failure. */
 static int add_counts(cJSON *root, const drivemap_counts *c)
 {
     cJSON *o = cJSON_AddObjectToObject(root, "counts");
@@ -1012,6 +1020,7 @@ static int add_counts(cJSON *root, const drivemap_counts *c)
     return 0;
 }
 
+/* root["options"] = the options used; -1 on failure. */
 static int add_options(cJSON *root, const drivemap_options *p)
 {
     cJSON *o = cJSON_AddObjectToObject(root, "options");
@@ -1033,6 +1042,7 @@ static int add_options(cJSON *root, const drivemap_options *p)
     return 0;
 }
 
+/* v["trips_detail"] = per held-out trip figures; -1 on failure. */
 static int add_trip_checks(cJSON *v, const drivemap_result *r)
 {
     cJSON *a = cJSON_AddArrayToObject(v, "trips_detail");

@@ -100,7 +100,7 @@ typedef enum drivemap_source {
 
 /* One estimated map with its statistics. Grid point (i, j) is at torque
  * torque_nm[i], speed speed_rpm[j], index i * EFFMAP_MAX_AXIS + j (as in
- * effmap). Plain data (about 180 KB): heap-allocate, copy with `=`. */
+ * effmap). Plain data (about 170 KB): heap-allocate, copy with `=`. */
 typedef struct drivemap_grid {
     int n_torque, n_speed;              /* grid points per axis, 2..64 */
     double torque_nm[EFFMAP_MAX_AXIS];  /* Nm, 0, step, 2 step, ... */
@@ -127,7 +127,9 @@ int drivemap_quantize(double x, double step);
 /* Step 3 rule on n values x (reordered in place): with n >= 3, keep the
  * values within median +- k * max(1.4826 MAD, DRIVEMAP_MAD_FLOOR); fewer than
  * 3 are all kept. The kept values end up first, in their original relative
- * order. Returns the number kept; OUT *median (NaN when n == 0). */
+ * order. Returns the number kept; OUT *median (NaN when n == 0). Allocates n
+ * doubles of scratch (freed before return); without memory it keeps all and
+ * *median is NaN. */
 size_t drivemap_robust_keep(double *x, size_t n, double k, double *median);
 
 /* Steps 1-5 on n points (borrowed; n may be 0 only with both maxima set).
@@ -285,7 +287,9 @@ typedef struct drivemap_result {
 } drivemap_result;
 
 /* Estimate from n_fit trips, compare with veh's current maps, validate on
- * n_holdout trips (may be 0). veh, fit and holdout are borrowed. OUT *out:
+ * n_holdout trips (may be 0, holdout then may be NULL). veh, fit and holdout
+ * are borrowed; the fitting trips' results must come from pipeline_run with
+ * veh's mechanics and pre-processing. OUT *out:
  * a new result, free with drivemap_result_free. TW_ENODATA when the trips
  * give no estimated traction grid point. */
 tw_status drivemap_estimate(const vehicle *veh, const drivemap_trip *fit, size_t n_fit,
