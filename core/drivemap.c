@@ -4,6 +4,7 @@
  */
 #include "drivemap.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -74,7 +75,10 @@ tw_status drivemap_options_validate(const drivemap_options *o, tw_error *err)
 
 int drivemap_quantize(double x, double step)
 {
-    return (int)floor(x / step + 0.5);
+    double q = floor(x / step + 0.5);
+    if (!(q >= 0.0))
+        return -1; /* negative or NaN: off the grid */
+    return q < (double)INT_MAX ? (int)q : INT_MAX;
 }
 
 /* qsort order of doubles, ascending. */

@@ -121,7 +121,8 @@ typedef struct drivemap_grid {
 
 /* ---- the five steps --------------------------------------------------- */
 
-/* Step 1 for one value: the grid index round(x / step), x >= 0, step > 0. */
+/* Step 1 for one value: the grid index round(x / step) (halves up), step > 0;
+ * -1 for a negative x or NaN, INT_MAX beyond. */
 int drivemap_quantize(double x, double step);
 
 /* Step 3 rule on n values x (reordered in place): with n >= 3, keep the

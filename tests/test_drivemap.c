@@ -20,6 +20,7 @@
  *    remain: then within 0.5 points.
  */
 #include <check.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -51,6 +52,9 @@ START_TEST(test_quantize)
     ck_assert_int_eq(drivemap_quantize(124.9, 250.0), 0);
     ck_assert_int_eq(drivemap_quantize(125.0, 250.0), 1);
     ck_assert_int_eq(drivemap_quantize(3874.0, 250.0), 15);
+    ck_assert_int_eq(drivemap_quantize(-3.0, 5.0), -1);
+    ck_assert_int_eq(drivemap_quantize(NAN, 5.0), -1);
+    ck_assert_int_eq(drivemap_quantize(1e300, 5.0), INT_MAX);
 }
 END_TEST
 
