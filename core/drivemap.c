@@ -724,6 +724,8 @@ tw_status drivemap_validate(const vehicle *veh, const drivemap_trip *trips, size
             goto out_free;
         double di = 0.0, im = 0.0, es = 0.0, em = 0.0;
         for (size_t k = 0; k < ch->n; k++) {
+            if (!isfinite(ch->p_meas_w[k]))
+                continue; /* a second without a measurement */
             double vb = ch->has_voltage && ch->voltage_v[k] > 0.0 ? ch->voltage_v[k]
                                                                  : veh->nominal_voltage_v;
             di += fabs(p[k] - ch->p_meas_w[k]) / vb;
