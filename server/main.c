@@ -7,6 +7,7 @@
  * let running jobs finish (or requeue them), close the database; a watchdog
  * ends the process if that takes longer than 10 s.
  */
+#include <curl/curl.h>
 #include <errno.h>
 #include <limits.h>
 #include <signal.h>
@@ -21,6 +22,7 @@
 #include "srv_config.h"
 #include "srv_http.h"
 #include "srv_log.h"
+#include "srv_webhook.h"
 #include "srv_workers.h"
 #include "store.h"
 #include "store_jobs.h"
@@ -87,6 +89,7 @@ int main(int argc, char **argv)
     api_stats *stats = NULL;
     api_app *app = NULL;
     srv_workers *workers = NULL;
+    srv_webhook *hooks = NULL;
     srv_http *http = NULL;
     tw_error_clear(&err);
 
@@ -121,10 +124,16 @@ int main(int argc, char **argv)
         fprintf(stderr, "tripwattd: %s\n", err.message);
         return 1;
     }
+    if (curl_global_init(CURL_GLOBAL_DEFAULT) != CURLE_OK) {
+        fprintf(stderr, "tripwattd: cannot initialise libcurl\n");
+        return 1;
+    }
     if (store_pool_new(cfg.db_path, (size_t)cfg.http_threads + 1, &pool, &err) != TW_OK ||
         api_stats_new(&stats) != TW_OK ||
+        srv_webhook_start(cfg.webhook_secret, &hooks, &err) != TW_OK ||
         srv_workers_start(cfg.db_path, cfg.workers, cfg.job_delay_ms, &workers, &err) != TW_OK)
         goto out_log;
+    srv_workers_on_done(workers, srv_webhook_job_done, hooks);
     api_app_config acfg = {
         .pool = pool,
         .stats = stats,
@@ -165,9 +174,11 @@ out_stop:
     srv_http_quiesce(http);
     srv_http_stop(http);     /* requests in flight finish first */
     srv_workers_stop(workers); /* running jobs finish or go back to the queue */
+    srv_webhook_stop(hooks);   /* pending callbacks are logged */
     api_app_free(app);
     store_pool_free(pool);   /* the last connections: WAL checkpointed on close */
     api_stats_free(stats);
+    curl_global_cleanup();
     if (code == 0)
         srv_log_msg(SRV_LOG_INFO, "stopped", NULL);
     return code;

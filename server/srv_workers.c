@@ -31,6 +31,8 @@ struct srv_workers {
     unsigned wakeups;  /* under mu: notifications not yet consumed */
     int delay_ms;
     int n;
+    srv_workers_done_fn done; /* under mu */
+    void *done_ctx;
     srv_worker *w;
 };
 
@@ -128,6 +130,14 @@ static void srv_workers_run_one(srv_worker *w, store_job *job)
     srv_log_int(&l, "worker", w->index);
     srv_log_num(&l, "duration_ms", round(ms * 1e3) / 1e3);
     srv_log_end(&l);
+    if (!(st == TW_ECONFLICT && srv_workers_stopping(p))) {
+        pthread_mutex_lock(&p->mu);
+        srv_workers_done_fn done = p->done;
+        void *ctx = p->done_ctx;
+        pthread_mutex_unlock(&p->mu);
+        if (done)
+            done(ctx, w->db, job->id);
+    }
 }
 
 static void *srv_workers_main(void *arg)
@@ -197,6 +207,14 @@ void srv_workers_notify(void *ctx)
     pthread_mutex_lock(&p->mu);
     p->wakeups++;
     pthread_cond_signal(&p->cv);
+    pthread_mutex_unlock(&p->mu);
+}
+
+void srv_workers_on_done(srv_workers *p, srv_workers_done_fn fn, void *ctx)
+{
+    pthread_mutex_lock(&p->mu);
+    p->done = fn;
+    p->done_ctx = ctx;
     pthread_mutex_unlock(&p->mu);
 }
 
