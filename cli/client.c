@@ -6,14 +6,23 @@
  *   series ID [--csv] [--step S]
  *   job ID [--wait]
  *   fleet [--group-by vehicle|day] [--since T] [--until T]
+ *   sensitivity TRIP_ID [--params a,b] [--delta d] [--wait|--no-wait] [--json]
+ *   scenarios TRIP_ID... [--scenarios hilly,passenger,low_drag,gravel] [--json]
+ *   diagnose [--vehicle ID] TRIP_ID... [--holdout TRIP_ID...] [--json] [--apply]
+ *   sweep [--speeds 10,20,...] [--vehicle ID] [--payload-kg KG] [--json]
+ *   report [--date YYYY-MM-DD] [--csv]
+ * (job commands wait for the result and print it; --no-wait prints the job)
  * Every command takes --server URL (default $TRIPWATT_SERVER, else
  * http://127.0.0.1:8080) and prints the daemon's answer on stdout.
  * Exit status: 0 ok, 2 bad input (usage, or the daemon answered 4xx), 1 other.
  */
 #include "client.h"
 
+#include "doctor.h"
+
 #include <cjson/cJSON.h>
 #include <curl/curl.h>
+#include <math.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -347,9 +356,413 @@ static int client_job_wait(CURL *c, const char *url)
     }
 }
 
+/* ---- analyses against the daemon (issues 4, 5) --------------------------- */
+
+/* Options of the analysis commands. */
+typedef struct client_an_args {
+    const char *pos[64];
+    int npos;
+    const char *holdout[64];
+    int nholdout;
+    const char *server, *params, *delta, *scenarios, *speeds, *vehicle, *payload_kg, *date,
+        *callback_url;
+    int json, csv, no_wait, apply;
+} client_an_args;
+
+static int client_an_parse(int argc, char **argv, client_an_args *a)
+{
+    static const struct {
+        const char *name;
+        size_t off;
+    } opts[] = {
+        {"--server", offsetof(client_an_args, server)},
+        {"--params", offsetof(client_an_args, params)},
+        {"--delta", offsetof(client_an_args, delta)},
+        {"--scenarios", offsetof(client_an_args, scenarios)},
+        {"--speeds", offsetof(client_an_args, speeds)},
+        {"--vehicle", offsetof(client_an_args, vehicle)},
+        {"--payload-kg", offsetof(client_an_args, payload_kg)},
+        {"--date", offsetof(client_an_args, date)},
+        {"--callback-url", offsetof(client_an_args, callback_url)},
+    };
+    int in_holdout = 0;
+    memset(a, 0, sizeof *a);
+    for (int i = 1; i < argc; i++) {
+        const char *s = argv[i];
+        int matched = 0;
+        if (strcmp(s, "--json") == 0 || strcmp(s, "--csv") == 0 || strcmp(s, "--wait") == 0 ||
+            strcmp(s, "--no-wait") == 0 || strcmp(s, "--apply") == 0) {
+            a->json |= strcmp(s, "--json") == 0;
+            a->csv |= strcmp(s, "--csv") == 0;
+            a->no_wait |= strcmp(s, "--no-wait") == 0;
+            a->apply |= strcmp(s, "--apply") == 0;
+            continue;
+        }
+        if (strcmp(s, "--holdout") == 0) {
+            in_holdout = 1;
+            continue;
+        }
+        if (strcmp(s, "--fit") == 0) {
+            in_holdout = 0;
+            continue;
+        }
+        for (size_t k = 0; k < sizeof opts / sizeof opts[0]; k++) {
+            if (strcmp(s, opts[k].name) != 0)
+                continue;
+            if (i + 1 >= argc) {
+                fprintf(stderr, "tripwatt %s: %s needs a value\n", argv[0], s);
+                return -1;
+            }
+            *(const char **)((char *)a + opts[k].off) = argv[++i];
+            matched = 1;
+        }
+        if (matched)
+            continue;
+        if (s[0] == '-') {
+            fprintf(stderr, "tripwatt %s: unknown option %s\n", argv[0], s);
+            return -1;
+        }
+        if (!client_id_ok(s)) {
+            fprintf(stderr, "tripwatt %s: %s is not a trip id\n", argv[0], s);
+            return -1;
+        }
+        if (in_holdout ? a->nholdout >= 64 : a->npos >= 64) {
+            fprintf(stderr, "tripwatt %s: at most 64 trips\n", argv[0]);
+            return -1;
+        }
+        if (in_holdout)
+            a->holdout[a->nholdout++] = s;
+        else
+            a->pos[a->npos++] = s;
+    }
+    if (!a->server)
+        a->server = getenv("TRIPWATT_SERVER");
+    if (!a->server || !*a->server)
+        a->server = CLIENT_DEFAULT_SERVER;
+    return 0;
+}
+
+/* Add an array of ids (decimal strings) to o under key. 0 ok. */
+static int client_an_ids(cJSON *o, const char *key, const char *const *ids, int n)
+{
+    cJSON *a = cJSON_AddArrayToObject(o, key);
+    if (!a)
+        return -1;
+    for (int i = 0; i < n; i++)
+        if (!cJSON_AddItemToArray(a, cJSON_CreateNumber(strtod(ids[i], NULL))))
+            return -1;
+    return 0;
+}
+
+/* Add "a,b,c" as an array under key: strings, or numbers (numeric). 0 ok. */
+static int client_an_list(cJSON *o, const char *key, const char *list, int numeric)
+{
+    cJSON *a = cJSON_AddArrayToObject(o, key);
+    if (!a)
+        return -1;
+    for (const char *p = list; *p;) {
+        size_t n = strcspn(p, ",");
+        char one[128];
+        if (n == 0 || n >= sizeof one) {
+            fprintf(stderr, "tripwatt: bad list '%s'\n", list);
+            return -1;
+        }
+        memcpy(one, p, n);
+        one[n] = '\0';
+        cJSON *it;
+        if (numeric) {
+            char *end;
+            double x = strtod(one, &end);
+            if (*end || end == one) {
+                fprintf(stderr, "tripwatt: '%s' is not a number\n", one);
+                return -1;
+            }
+            it = cJSON_CreateNumber(x);
+        } else {
+            it = cJSON_CreateString(one);
+        }
+        if (!cJSON_AddItemToArray(a, it))
+            return -1;
+        p += n + (p[n] == ',');
+    }
+    return 0;
+}
+
+/* POST body (JSON of o) to SERVER path. OUT *status and *out. 0 when the
+ * exchange happened. */
+static int client_an_post(CURL *c, const char *server, const char *path, const cJSON *o,
+                          long *status, client_buf *out)
+{
+    client_buf url = {0};
+    char *text = o ? cJSON_PrintUnformatted(o) : NULL;
+    int rc = -1;
+    if ((!o || text) && client_url(&url, server, path) == 0)
+        rc = client_http(c, "POST", url.data, o ? "application/json" : NULL, NULL,
+                         text ? text : "", text ? strlen(text) : 0, status, out);
+    cJSON_free(text);
+    free(url.data);
+    return rc;
+}
+
+/* Wait for job id; OUT *job (the job JSON, cJSON_Delete). Status as exit. */
+static int client_an_wait(CURL *c, const char *server, long long id, cJSON **job)
+{
+    client_buf url = {0};
+    char path[64];
+    time_t t0 = time(NULL);
+    int rc = CLIENT_FAIL;
+    *job = NULL;
+    snprintf(path, sizeof path, "/v1/jobs/%lld", id);
+    if (client_url(&url, server, path) != 0)
+        return CLIENT_FAIL;
+    for (;;) {
+        client_buf body = {0};
+        long status;
+        if (client_http(c, "GET", url.data, NULL, NULL, NULL, 0, &status, &body) != 0) {
+            free(body.data);
+            break;
+        }
+        if (status != 200) {
+            rc = client_report("job", status, &body);
+            free(body.data);
+            break;
+        }
+        cJSON *j = cJSON_ParseWithLength(body.data, body.len);
+        free(body.data);
+        const cJSON *st = cJSON_GetObjectItemCaseSensitive(j, "status");
+        if (cJSON_IsString(st) && strcmp(st->valuestring, "succeeded") == 0) {
+            *job = j;
+            rc = CLIENT_OK;
+            break;
+        }
+        if (cJSON_IsString(st) && strcmp(st->valuestring, "failed") == 0) {
+            const cJSON *m = cJSON_GetObjectItemCaseSensitive(
+                cJSON_GetObjectItemCaseSensitive(j, "error"), "message");
+            fprintf(stderr, "tripwatt: job %lld failed: %s\n", id,
+                    cJSON_IsString(m) ? m->valuestring : "?");
+            cJSON_Delete(j);
+            break;
+        }
+        cJSON_Delete(j);
+        if (time(NULL) - t0 > CLIENT_WAIT_S) {
+            fprintf(stderr, "tripwatt: job %lld still not finished after %d s\n", id,
+                    CLIENT_WAIT_S);
+            break;
+        }
+        struct timespec ts = {0, 200 * 1000 * 1000};
+        nanosleep(&ts, NULL);
+    }
+    free(url.data);
+    return rc;
+}
+
+static void client_an_print_json(const cJSON *o)
+{
+    char *t = cJSON_Print(o);
+    if (t)
+        printf("%s\n", t);
+    cJSON_free(t);
+}
+
+static double client_an_num(const cJSON *o, const char *k)
+{
+    const cJSON *v = cJSON_GetObjectItemCaseSensitive(o, k);
+    return cJSON_IsNumber(v) ? v->valuedouble : NAN;
+}
+
+static int client_an_sink(void *ctx, const char *data, size_t len)
+{
+    (void)ctx;
+    return fwrite(data, 1, len, stdout) == len ? 0 : -1;
+}
+
+/* Print a finished job's result as text (by kind) or JSON. */
+static void client_an_show(const char *cmd, const cJSON *result, int json)
+{
+    const cJSON *rows = cJSON_GetObjectItemCaseSensitive(result, "rows"), *r;
+    if (json) {
+        client_an_print_json(result);
+        return;
+    }
+    if (strcmp(cmd, "diagnose") == 0) {
+        doctor_format_text(result, client_an_sink, NULL);
+        return;
+    }
+    if (strcmp(cmd, "sensitivity") == 0) {
+        const cJSON *first = cJSON_GetArrayItem(rows, 0);
+        printf("trip %.0f: baseline %.3f Wh/km, one at a time at -/+%g %%\n",
+               client_an_num(result, "trip"), client_an_num(first, "baseline_wh_per_km"),
+               client_an_num(result, "delta") * 100.0);
+        printf("%-22s %12s %12s %12s %12s\n", "parameter", "low value", "dWh/km", "high value",
+               "dWh/km");
+        cJSON_ArrayForEach(r, rows)
+        {
+            const cJSON *lo = cJSON_GetObjectItemCaseSensitive(r, "low");
+            const cJSON *hi = cJSON_GetObjectItemCaseSensitive(r, "high");
+            const cJSON *p = cJSON_GetObjectItemCaseSensitive(r, "parameter");
+            printf("%-22s %12.5g %+12.3f %12.5g %+12.3f\n", cJSON_IsString(p) ? p->valuestring : "?",
+                   client_an_num(lo, "value"), client_an_num(lo, "delta_wh_per_km"),
+                   client_an_num(hi, "value"), client_an_num(hi, "delta_wh_per_km"));
+        }
+        return;
+    }
+    printf("%-8s %-12s %12s %12s %12s %9s\n", "trip", "scenario", "base Wh/km", "Wh/km", "dWh/km",
+           "d%");
+    cJSON_ArrayForEach(r, rows)
+    {
+        const cJSON *s = cJSON_GetObjectItemCaseSensitive(r, "scenario");
+        printf("%-8.0f %-12s %12.3f %12.3f %+12.3f %+8.1f%%\n", client_an_num(r, "trip"),
+               cJSON_IsString(s) ? s->valuestring : "?", client_an_num(r, "baseline_wh_per_km"),
+               client_an_num(r, "wh_per_km"), client_an_num(r, "delta_wh_per_km"),
+               client_an_num(r, "delta_pct"));
+    }
+}
+
+static int client_an_usage(const char *cmd)
+{
+    if (strcmp(cmd, "sensitivity") == 0)
+        fprintf(stderr, "usage: tripwatt sensitivity --server URL TRIP_ID [--params a,b] [--delta d] "
+                        "[--wait|--no-wait] [--json] [--callback-url URL]\n");
+    else if (strcmp(cmd, "scenarios") == 0)
+        fprintf(stderr, "usage: tripwatt scenarios --server URL TRIP_ID... [--scenarios "
+                        "hilly,passenger,low_drag,gravel] [--no-wait] [--json]\n");
+    else if (strcmp(cmd, "diagnose") == 0)
+        fprintf(stderr, "usage: tripwatt diagnose --server URL [--vehicle ID] TRIP_ID... "
+                        "[--holdout TRIP_ID...] [--json] [--apply] [--no-wait]\n");
+    else if (strcmp(cmd, "sweep") == 0)
+        fprintf(stderr, "usage: tripwatt sweep --server URL [--speeds 10,20,...] [--vehicle ID] "
+                        "[--payload-kg KG] [--json]\n");
+    else
+        fprintf(stderr, "usage: tripwatt report [--date YYYY-MM-DD] [--csv] [--server URL]\n");
+    return CLIENT_BAD_INPUT;
+}
+
+/* sensitivity, scenarios, diagnose, sweep, report. */
+static int client_an_main(int argc, char **argv)
+{
+    const char *cmd = argv[0];
+    client_an_args a;
+    client_buf body = {0}, url = {0};
+    cJSON *o = NULL, *job = NULL;
+    long status = 0;
+    int rc = CLIENT_FAIL;
+    if (client_an_parse(argc, argv, &a) != 0)
+        return client_an_usage(cmd);
+    int is_job = strcmp(cmd, "sweep") != 0 && strcmp(cmd, "report") != 0;
+    if ((strcmp(cmd, "sensitivity") == 0 && a.npos != 1) ||
+        ((strcmp(cmd, "scenarios") == 0 || strcmp(cmd, "diagnose") == 0) && a.npos < 1) ||
+        (!is_job && (a.npos || a.nholdout)))
+        return client_an_usage(cmd);
+    if (curl_global_init(CURL_GLOBAL_DEFAULT) != CURLE_OK)
+        return CLIENT_FAIL;
+    CURL *c = curl_easy_init();
+    if (!c)
+        goto out_global;
+    if (strcmp(cmd, "report") == 0) {
+        if (client_url(&url, a.server, "/v1/reports/nightly") == 0 &&
+            client_query(c, &url, "date", a.date) == 0)
+            rc = client_get_print(c, url.data, a.csv ? "text/csv" : NULL, cmd);
+        goto out_free;
+    }
+    o = cJSON_CreateObject();
+    if (!o)
+        goto out_free;
+    const char *path = "/v1/sensitivity";
+    int bad = 0;
+    if (a.callback_url && !cJSON_AddStringToObject(o, "callback_url", a.callback_url))
+        bad = 1;
+    if (strcmp(cmd, "sensitivity") == 0) {
+        bad |= !cJSON_AddNumberToObject(o, "trip", strtod(a.pos[0], NULL)) ||
+               (a.params && client_an_list(o, "parameters", a.params, 0) != 0) ||
+               (a.delta && !cJSON_AddNumberToObject(o, "delta", strtod(a.delta, NULL)));
+    } else if (strcmp(cmd, "scenarios") == 0) {
+        path = "/v1/scenarios";
+        bad |= client_an_ids(o, "trips", a.pos, a.npos) != 0 ||
+               (a.scenarios && client_an_list(o, "scenarios", a.scenarios, 0) != 0);
+    } else if (strcmp(cmd, "diagnose") == 0) {
+        path = "/v1/diagnose";
+        bad |= client_an_ids(o, "trips", a.pos, a.npos) != 0 ||
+               (a.nholdout && client_an_ids(o, "holdout", a.holdout, a.nholdout) != 0) ||
+               (a.vehicle && !cJSON_AddStringToObject(o, "vehicle", a.vehicle));
+    } else {
+        path = "/v1/sweeps/constant-speed";
+        bad |= (a.speeds && client_an_list(o, "speeds_kmh", a.speeds, 1) != 0) ||
+               (a.vehicle && !cJSON_AddStringToObject(o, "vehicle", a.vehicle)) ||
+               (a.payload_kg && !cJSON_AddNumberToObject(o, "payload_kg", strtod(a.payload_kg, NULL)));
+    }
+    if (bad) {
+        rc = CLIENT_BAD_INPUT;
+        goto out_free;
+    }
+    if (client_an_post(c, a.server, path, o, &status, &body) != 0)
+        goto out_free;
+    if (status != (is_job ? 202 : 200)) {
+        rc = client_report(cmd, status, &body);
+        goto out_free;
+    }
+    cJSON *ans = cJSON_ParseWithLength(body.data, body.len);
+    if (!is_job) {
+        const cJSON *rows = cJSON_GetObjectItemCaseSensitive(ans, "rows"), *r;
+        if (a.json) {
+            client_an_print_json(ans);
+        } else {
+            printf("%10s %10s %10s %10s %8s %8s\n", "speed_kmh", "wh_per_km", "motor_rpm",
+                   "torque_nm", "eta_m", "eta_inv");
+            cJSON_ArrayForEach(r, rows)
+            printf("%10.1f %10.3f %10.1f %10.3f %8.4f %8.4f\n", client_an_num(r, "speed_kmh"),
+                   client_an_num(r, "wh_per_km"), client_an_num(r, "motor_rpm"),
+                   client_an_num(r, "motor_torque_nm"), client_an_num(r, "eta_motor"),
+                   client_an_num(r, "eta_inverter"));
+        }
+        cJSON_Delete(ans);
+        rc = CLIENT_OK;
+        goto out_free;
+    }
+    long long id = (long long)client_an_num(cJSON_GetObjectItemCaseSensitive(ans, "job"), "id");
+    cJSON_Delete(ans);
+    if (a.no_wait) {
+        client_print(&body);
+        rc = CLIENT_OK;
+        goto out_free;
+    }
+    if ((rc = client_an_wait(c, a.server, id, &job)) != CLIENT_OK)
+        goto out_free;
+    client_an_show(cmd, cJSON_GetObjectItemCaseSensitive(job, "result"), a.json);
+    if (strcmp(cmd, "diagnose") == 0 && a.apply) {
+        char ap[64];
+        client_buf ab = {0};
+        snprintf(ap, sizeof ap, "/v1/diagnose/%lld/apply", id);
+        rc = CLIENT_FAIL;
+        if (client_an_post(c, a.server, ap, NULL, &status, &ab) == 0) {
+            if (status == 201) {
+                cJSON *p = cJSON_ParseWithLength(ab.data, ab.len);
+                const cJSON *vid = cJSON_GetObjectItemCaseSensitive(p, "id");
+                fprintf(a.json ? stderr : stdout,
+                        "\napplied: vehicle %s is now at profile version %.0f\n",
+                        cJSON_IsString(vid) ? vid->valuestring : "?", client_an_num(p, "version"));
+                cJSON_Delete(p);
+                rc = CLIENT_OK;
+            } else {
+                rc = client_report("diagnose --apply", status, &ab);
+            }
+        }
+        free(ab.data);
+    }
+out_free:
+    cJSON_Delete(job);
+    cJSON_Delete(o);
+    free(body.data);
+    free(url.data);
+    curl_easy_cleanup(c);
+out_global:
+    curl_global_cleanup();
+    return rc;
+}
+
 int client_main(int argc, char **argv)
 {
-    static const char *const later[] = {"report", "sensitivity", "scenarios", "diagnose"};
+    static const char *const analyses[] = {"report", "sensitivity", "scenarios", "diagnose",
+                                           "sweep"};
     static const char *const known[] = {"upload", "trips", "trip", "series", "job", "fleet"};
     client_args a;
     client_buf url = {0};
@@ -357,11 +770,9 @@ int client_main(int argc, char **argv)
     int rc = CLIENT_FAIL, is_known = 0;
     if (argc < 1)
         return -1;
-    for (size_t i = 0; i < sizeof later / sizeof later[0]; i++)
-        if (strcmp(argv[0], later[i]) == 0) {
-            fprintf(stderr, "tripwatt %s: the daemon does not offer this yet\n", argv[0]);
-            return CLIENT_FAIL;
-        }
+    for (size_t i = 0; i < sizeof analyses / sizeof analyses[0]; i++)
+        if (strcmp(argv[0], analyses[i]) == 0)
+            return client_an_main(argc, argv);
     for (size_t i = 0; i < sizeof known / sizeof known[0]; i++)
         is_known |= strcmp(argv[0], known[i]) == 0;
     if (!is_known)

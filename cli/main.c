@@ -696,7 +696,7 @@ int main(int argc, char **argv)
     const char *cmd = argv[1];
     if (strcmp(cmd, "simulate") == 0)
         return cmd_simulate(argc - 1, argv + 1);
-    if (strcmp(cmd, "sweep") == 0)
+    if (strcmp(cmd, "sweep") == 0 && !client_wants(argc - 1, argv + 1))
         return cmd_sweep(argc - 1, argv + 1);
     if (strcmp(cmd, "synth") == 0)
         return cmd_synth(argc - 1, argv + 1);
