@@ -21,12 +21,10 @@
 #include "drivemap.h"
 #include "pipeline.h"
 #include "tripio.h"
+#include "util.h"
 #include "vehicle.h"
 
-#define EXIT_BAD_INPUT 2
-#define READ_CHUNK 65536
-#define MAX_JSON_FILE (256u << 20) /* bytes, a JSON trip or profile file */
-#define MAX_TRIP_FILES 10000       /* fitting + held-out trips on one command line */
+#define MAX_TRIP_FILES 10000 /* fitting + held-out trips on one command line */
 
 static void usage(FILE *f)
 {
@@ -40,112 +38,6 @@ static void usage(FILE *f)
           "held out for validation. --apply-out writes the profile with the map as its\n"
           "drive_map.\n",
           f);
-}
-
-/* ---- small helpers (the same as cli/main.c's; see docs/drivemap.md) ---- */
-
-/* "FILE:LINE: message" (LINE omitted when 0), returns EXIT_BAD_INPUT. */
-static int bad_input(const char *file, const tw_error *err)
-{
-    if (err->line > 0)
-        fprintf(stderr, "%s:%ld: %s\n", file, err->line, err->message);
-    else
-        fprintf(stderr, "%s: %s\n", file, err->message);
-    return EXIT_BAD_INPUT;
-}
-
-static int parse_double(const char *s, double *out)
-{
-    char *end;
-    errno = 0;
-    double x = strtod(s, &end);
-    if (end == s || *end != '\0' || errno == ERANGE || !isfinite(x))
-        return -1;
-    *out = x;
-    return 0;
-}
-
-/* Read a whole file into a NUL-terminated heap buffer (OUT *data, caller
- * frees; OUT *len). -1 on failure (errno set) or when larger than max. */
-static int read_file(const char *path, char **data, size_t *len, size_t max)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return -1;
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap + 1);
-    int rc = -1;
-    if (!buf)
-        goto out_close;
-    for (;;) {
-        if (n == cap) {
-            if (cap >= max)
-                goto out_free;
-            cap *= 2;
-            char *nb = realloc(buf, cap + 1);
-            if (!nb)
-                goto out_free;
-            buf = nb;
-        }
-        size_t got = fread(buf + n, 1, cap - n, f);
-        n += got;
-        if (got == 0)
-            break;
-    }
-    if (ferror(f))
-        goto out_free;
-    buf[n] = '\0';
-    *data = buf;
-    *len = n;
-    buf = NULL;
-    rc = 0;
-out_free:
-    free(buf);
-out_close:
-    fclose(f);
-    return rc;
-}
-
-/* A vehicle profile file into *v (OUT), or the default when path is NULL. */
-static int load_vehicle(const char *path, vehicle *v)
-{
-    if (!path) {
-        vehicle_default(v);
-        return 0;
-    }
-    char *text;
-    size_t len;
-    if (read_file(path, &text, &len, MAX_JSON_FILE) != 0) {
-        fprintf(stderr, "%s: cannot read: %s\n", path, errno ? strerror(errno) : "too large");
-        return 1;
-    }
-    tw_error err;
-    tw_error_clear(&err);
-    tw_status st = vehicle_from_json_text(v, text, len, &err);
-    free(text);
-    return st ? bad_input(path, &err) : 0;
-}
-
-/* A trip file (CSV, or columnar JSON when it starts with '{') into *raw and
- * *meta (OUT). */
-static int load_trip(const char *path, trip_raw *raw, trip_meta *meta)
-{
-    char *text;
-    size_t len;
-    if (read_file(path, &text, &len, MAX_JSON_FILE) != 0) {
-        fprintf(stderr, "%s: cannot read: %s\n", path, errno ? strerror(errno) : "too large");
-        return 1;
-    }
-    size_t lead = 0;
-    while (lead < len && (text[lead] == ' ' || text[lead] == '\n' || text[lead] == '\r' ||
-                          text[lead] == '\t'))
-        lead++;
-    tw_error err;
-    tw_error_clear(&err);
-    tw_status st = lead < len && text[lead] == '{' ? tripio_parse_json(text, len, raw, meta, &err)
-                                                   : tripio_parse_csv(text, len, raw, &err);
-    free(text);
-    return st ? bad_input(path, &err) : 0;
 }
 
 /* ---- arguments ---------------------------------------------------------- */
@@ -189,7 +81,7 @@ static int parse_args(int argc, char **argv, dm_args *a)
                       : strcmp(s, "--min-samples") == 0 ? &x
                                                         : NULL;
         if (num) {
-            if (!val || parse_double(val, num) != 0) {
+            if (!val || cli_parse_double(val, num) != 0) {
                 fprintf(stderr, "tripwatt drive-map: %s needs a number\n", s);
                 goto out_free;
             }
@@ -422,14 +314,14 @@ static int cmd_estimate(int argc, char **argv)
         goto out_free;
     for (size_t t = 0; t < n; t++)
         pipeline_result_init(&res[t]);
-    rc = load_vehicle(a.vehicle_file, veh);
+    rc = cli_load_vehicle(a.vehicle_file, veh);
     if (rc)
         goto out_free;
     for (size_t t = 0; t < n; t++) {
         trip_raw raw;
         trip_meta meta = {.payload_kg = NAN};
         trip_raw_init(&raw);
-        rc = load_trip(a.files[t], &raw, &meta);
+        rc = cli_load_trip(a.files[t], &raw, &meta);
         if (!rc) {
             double payload = !isnan(a.payload_kg) ? a.payload_kg : meta.payload_kg;
             tw_error err;
@@ -437,7 +329,7 @@ static int cmd_estimate(int argc, char **argv)
             trips[t].res = &res[t];
             trips[t].payload_kg = isnan(payload) ? veh->payload_kg : payload;
             if (pipeline_run(&raw, veh, trips[t].payload_kg, &res[t], &err) != TW_OK)
-                rc = bad_input(a.files[t], &err);
+                rc = cli_bad_input(a.files[t], &err);
         }
         trip_raw_free(&raw);
         if (rc)
@@ -454,15 +346,11 @@ static int cmd_estimate(int argc, char **argv)
     }
     if (a.json) {
         cJSON *o = NULL;
-        char *text = NULL;
-        if (drivemap_result_to_json(r, &o) != TW_OK || !(text = cJSON_Print(o))) {
-            cJSON_Delete(o);
+        if (drivemap_result_to_json(r, &o) != TW_OK) {
             rc = 1;
             goto out_free;
         }
-        fputs(text, stdout);
-        fputc('\n', stdout);
-        cJSON_free(text);
+        cli_print_json(o);
         cJSON_Delete(o);
     } else {
         print_text(r);
