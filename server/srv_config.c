@@ -18,8 +18,8 @@ const char *srv_config_usage(void)
            "                 [--webhook-secret S] --no-auth\n"
            "Each flag is also an environment variable: TRIPWATT_LISTEN, TRIPWATT_DB,\n"
            "TRIPWATT_WORKERS, TRIPWATT_HTTP_THREADS, TRIPWATT_LOG_LEVEL, TRIPWATT_MAX_UPLOAD_MB,\n"
-           "TRIPWATT_WEBHOOK_SECRET, TRIPWATT_NO_AUTH=1. Until authentication exists tripwattd runs only with --no-auth\n"
-           "and on a loopback address.\n";
+           "TRIPWATT_WEBHOOK_SECRET, TRIPWATT_NO_AUTH=1. Until authentication exists tripwattd\n"
+           "runs only with --no-auth and on a loopback address.\n";
 }
 
 /* Integer in [lo, hi] from s (whole string). 0 on success. */
