@@ -365,7 +365,7 @@ typedef struct client_an_args {
     const char *holdout[64];
     int nholdout;
     const char *server, *params, *delta, *scenarios, *speeds, *vehicle, *payload_kg, *date,
-        *callback_url;
+        *callback_url, *torque_step, *speed_step;
     int json, csv, no_wait, apply;
 } client_an_args;
 
@@ -384,6 +384,8 @@ static int client_an_parse(int argc, char **argv, client_an_args *a)
         {"--payload-kg", offsetof(client_an_args, payload_kg)},
         {"--date", offsetof(client_an_args, date)},
         {"--callback-url", offsetof(client_an_args, callback_url)},
+        {"--torque-step", offsetof(client_an_args, torque_step)},
+        {"--speed-step", offsetof(client_an_args, speed_step)},
     };
     int in_holdout = 0;
     memset(a, 0, sizeof *a);
@@ -588,6 +590,20 @@ static void client_an_show(const char *cmd, const cJSON *result, int json)
         doctor_format_text(result, client_an_sink, NULL);
         return;
     }
+    if (strcmp(cmd, "estimate") == 0) {
+        const cJSON *cmp = cJSON_GetObjectItemCaseSensitive(result, "comparison");
+        const cJSON *val = cJSON_GetObjectItemCaseSensitive(result, "validation");
+        const cJSON *map = cJSON_GetObjectItemCaseSensitive(result, "map");
+        printf("on-road drive map: %d torque x %d speed points\n",
+               cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(map, "torque_nm")),
+               cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(map, "speed_rpm")));
+        printf("vs the current maps: mean |diff| %.4f, std %.4f, max %.4f over %.0f points\n",
+               client_an_num(cmp, "mean_abs_diff"), client_an_num(cmp, "std_abs_diff"),
+               client_an_num(cmp, "max_abs_diff"), client_an_num(cmp, "cells_compared"));
+        printf("held-out validation: current error %.2f %%, energy error %+.2f %%\n",
+               client_an_num(val, "current_error_pct"), client_an_num(val, "energy_error_pct"));
+        return;
+    }
     if (strcmp(cmd, "sensitivity") == 0) {
         const cJSON *first = cJSON_GetArrayItem(rows, 0);
         printf("trip %.0f: baseline %.3f Wh/km, one at a time at -/+%g %%\n",
@@ -626,6 +642,10 @@ static int client_an_usage(const char *cmd)
     else if (strcmp(cmd, "scenarios") == 0)
         fprintf(stderr, "usage: tripwatt scenarios --server URL TRIP_ID... [--scenarios "
                         "hilly,passenger,low_drag,gravel] [--no-wait] [--json]\n");
+    else if (strcmp(cmd, "estimate") == 0)
+        fprintf(stderr, "usage: tripwatt drive-map estimate --server URL [--vehicle ID] "
+                        "TRIP_ID... [--holdout TRIP_ID...] [--torque-step NM] [--speed-step RPM] "
+                        "[--json] [--apply] [--no-wait]\n");
     else if (strcmp(cmd, "diagnose") == 0)
         fprintf(stderr, "usage: tripwatt diagnose --server URL [--vehicle ID] TRIP_ID... "
                         "[--holdout TRIP_ID...] [--json] [--apply] [--no-wait]\n");
@@ -650,7 +670,9 @@ static int client_an_main(int argc, char **argv)
         return client_an_usage(cmd);
     int is_job = strcmp(cmd, "sweep") != 0 && strcmp(cmd, "report") != 0;
     if ((strcmp(cmd, "sensitivity") == 0 && a.npos != 1) ||
-        ((strcmp(cmd, "scenarios") == 0 || strcmp(cmd, "diagnose") == 0) && a.npos < 1) ||
+        ((strcmp(cmd, "scenarios") == 0 || strcmp(cmd, "diagnose") == 0 ||
+          strcmp(cmd, "estimate") == 0) &&
+         a.npos < 1) ||
         (!is_job && (a.npos || a.nholdout)))
         return client_an_usage(cmd);
     if (curl_global_init(CURL_GLOBAL_DEFAULT) != CURLE_OK)
@@ -679,6 +701,15 @@ static int client_an_main(int argc, char **argv)
         path = "/v1/scenarios";
         bad |= client_an_ids(o, "trips", a.pos, a.npos) != 0 ||
                (a.scenarios && client_an_list(o, "scenarios", a.scenarios, 0) != 0);
+    } else if (strcmp(cmd, "estimate") == 0) { /* drive-map estimate */
+        path = "/v1/drive-maps/estimate";
+        bad |= client_an_ids(o, "trips", a.pos, a.npos) != 0 ||
+               (a.nholdout && client_an_ids(o, "holdout", a.holdout, a.nholdout) != 0) ||
+               (a.vehicle && !cJSON_AddStringToObject(o, "vehicle", a.vehicle)) ||
+               (a.torque_step &&
+                !cJSON_AddNumberToObject(o, "torque_step_nm", strtod(a.torque_step, NULL))) ||
+               (a.speed_step &&
+                !cJSON_AddNumberToObject(o, "speed_step_rpm", strtod(a.speed_step, NULL)));
     } else if (strcmp(cmd, "diagnose") == 0) {
         path = "/v1/diagnose";
         bad |= client_an_ids(o, "trips", a.pos, a.npos) != 0 ||
@@ -728,10 +759,13 @@ static int client_an_main(int argc, char **argv)
     if ((rc = client_an_wait(c, a.server, id, &job)) != CLIENT_OK)
         goto out_free;
     client_an_show(cmd, cJSON_GetObjectItemCaseSensitive(job, "result"), a.json);
-    if (strcmp(cmd, "diagnose") == 0 && a.apply) {
+    if ((strcmp(cmd, "diagnose") == 0 || strcmp(cmd, "estimate") == 0) && a.apply) {
         char ap[64];
         client_buf ab = {0};
-        snprintf(ap, sizeof ap, "/v1/diagnose/%lld/apply", id);
+        snprintf(ap, sizeof ap,
+                 strcmp(cmd, "diagnose") == 0 ? "/v1/diagnose/%lld/apply"
+                                              : "/v1/drive-maps/%lld/apply",
+                 id);
         rc = CLIENT_FAIL;
         if (client_an_post(c, a.server, ap, NULL, &status, &ab) == 0) {
             if (status == 201) {
@@ -773,6 +807,11 @@ int client_main(int argc, char **argv)
     for (size_t i = 0; i < sizeof analyses / sizeof analyses[0]; i++)
         if (strcmp(argv[0], analyses[i]) == 0)
             return client_an_main(argc, argv);
+    if (strcmp(argv[0], "drive-map") == 0) { /* drive-map estimate --server ... */
+        if (argc < 2 || strcmp(argv[1], "estimate") != 0)
+            return client_an_usage("estimate");
+        return client_an_main(argc - 1, argv + 1);
+    }
     for (size_t i = 0; i < sizeof known / sizeof known[0]; i++)
         is_known |= strcmp(argv[0], known[i]) == 0;
     if (!is_known)

@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "client.h"
 #include "commands.h"
 #include "drivemap.h"
 #include "pipeline.h"
@@ -382,5 +383,8 @@ int cmd_drive_map(int argc, char **argv)
         usage(stderr);
         return EXIT_BAD_INPUT;
     }
+    for (int i = 2; i < argc; i++) /* against the daemon: the client command */
+        if (strcmp(argv[i], "--server") == 0)
+            return client_main(argc, argv);
     return cmd_estimate(argc, argv);
 }
