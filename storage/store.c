@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <math.h>
 #include <pthread.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -157,6 +158,37 @@ tw_status store_exec_stmt(store *s, sqlite3_stmt *st, const char *what, tw_error
     tw_status ret = TW_OK;
     if (rc != SQLITE_DONE && rc != SQLITE_ROW)
         ret = store_fail(s, rc, what, err);
+    store_stmt_done(st);
+    return ret;
+}
+
+tw_status store_row_by_id(store *s, store_sql sql, int64_t row_id, const char *what,
+                          const char *reading, sqlite3_stmt **out, tw_error *err)
+{
+    sqlite3_stmt *st = NULL;
+    char binding[64];
+    *out = NULL;
+    tw_status ret = store_stmt(s, sql, &st, err);
+    if (ret != TW_OK)
+        return ret;
+    int rc = sqlite3_bind_int64(st, 1, row_id);
+    if (rc != SQLITE_OK) {
+        snprintf(binding, sizeof binding, "bind %s", what);
+        ret = store_fail(s, rc, binding, err);
+        goto out_reset;
+    }
+    rc = sqlite3_step(st);
+    if (rc == SQLITE_DONE) {
+        ret = tw_error_set(err, TW_ENOENT, 0, NULL, "no %s %lld", what, (long long)row_id);
+        goto out_reset;
+    }
+    if (rc != SQLITE_ROW) {
+        ret = store_fail(s, rc, reading, err);
+        goto out_reset;
+    }
+    *out = st;
+    return TW_OK;
+out_reset:
     store_stmt_done(st);
     return ret;
 }

@@ -160,6 +160,14 @@ void store_stmt_done(sqlite3_stmt *st);
 /* TW_EDB with sqlite's message for return code rc of what ("insert trip"). */
 tw_status store_fail(store *s, int rc, const char *what, tw_error *err);
 
+/* Statement sql of s with row_id bound as ?1, stepped to its first row.
+ * TW_OK: OUT *out (borrowed) stands on the row; read its columns, then call
+ * store_stmt_done(*out). Otherwise *out is NULL and the statement already
+ * reset: TW_ENOENT "no WHAT ROW_ID" when there is no row, or TW_EDB naming
+ * "bind WHAT" or reading ("read trip") for a failed bind or step. */
+tw_status store_row_by_id(store *s, store_sql sql, int64_t row_id, const char *what,
+                          const char *reading, sqlite3_stmt **out, tw_error *err);
+
 /* Bind helpers: NaN doubles and NULL / "" text (when empty_is_null) bind
  * NULL. Return the sqlite code. */
 int store_bind_double_or_null(sqlite3_stmt *st, int i, double v);

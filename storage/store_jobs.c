@@ -283,27 +283,12 @@ out_rollback:
 tw_status store_job_get(store *s, int64_t id, store_job *out, tw_error *err)
 {
     sqlite3_stmt *st = NULL;
-    tw_status ret = store_stmt(s, STORE_SQL_JOB_GET, &st, err);
+    store_job_init(out);
+    tw_status ret = store_row_by_id(s, STORE_SQL_JOB_GET, id, "job", "read job", &st, err);
     if (ret != TW_OK)
         return ret;
-    store_job_init(out);
-    int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc != SQLITE_OK) {
-        ret = store_fail(s, rc, "bind job", err);
-        goto out_reset;
-    }
-    rc = sqlite3_step(st);
-    if (rc == SQLITE_DONE) {
-        ret = tw_error_set(err, TW_ENOENT, 0, NULL, "no job %lld", (long long)id);
-        goto out_reset;
-    }
-    if (rc != SQLITE_ROW) {
-        ret = store_fail(s, rc, "read job", err);
-        goto out_reset;
-    }
     if ((ret = store_job_read(st, out, err)) != TW_OK)
         store_job_cleanup(out);
-out_reset:
     store_stmt_done(st);
     return ret;
 }

@@ -156,53 +156,40 @@ out_rollback:
 tw_status store_series_get(store *s, int64_t trip_id, store_series *out, tw_error *err)
 {
     sqlite3_stmt *st = NULL;
-    tw_status ret = store_stmt(s, STORE_SQL_SERIES_GET, &st, err);
+    store_series_init(out);
+    tw_status ret =
+        store_row_by_id(s, STORE_SQL_SERIES_GET, trip_id, "trip", "read series", &st, err);
+    if (ret == TW_ENOENT) /* the trip may exist: say what is missing */
+        return tw_error_set(err, TW_ENOENT, 0, NULL, "trip %lld has no series (not simulated yet)",
+                            (long long)trip_id);
     if (ret != TW_OK)
         return ret;
-    store_series_init(out);
-    int rc = sqlite3_bind_int64(st, 1, trip_id);
-    if (rc != SQLITE_OK) {
-        ret = store_fail(s, rc, "bind trip", err);
-        goto out_reset;
-    }
-    rc = sqlite3_step(st);
-    if (rc == SQLITE_DONE) {
-        ret = tw_error_set(err, TW_ENOENT, 0, NULL, "trip %lld has no series (not simulated yet)",
+    sqlite3_int64 n = sqlite3_column_int64(st, 0);
+    if (n < 0 || (sqlite3_uint64)n > SIZE_MAX / (PIPELINE_SERIES_COUNT * sizeof(double))) {
+        ret = tw_error_set(err, TW_EDB, 0, NULL, "trip %lld: corrupt series length",
                            (long long)trip_id);
         goto out_reset;
     }
-    if (rc != SQLITE_ROW) {
-        ret = store_fail(s, rc, "read series", err);
+    double *buf = malloc(((size_t)n ? (size_t)n : 1) * PIPELINE_SERIES_COUNT * sizeof *buf);
+    if (!buf) {
+        ret = tw_error_set(err, TW_ENOMEM, 0, NULL, "out of memory (series)");
         goto out_reset;
     }
-    {
-        sqlite3_int64 n = sqlite3_column_int64(st, 0);
-        if (n < 0 || (sqlite3_uint64)n > SIZE_MAX / (PIPELINE_SERIES_COUNT * sizeof(double))) {
-            ret = tw_error_set(err, TW_EDB, 0, NULL, "trip %lld: corrupt series length",
-                               (long long)trip_id);
+    out->n = (size_t)n;
+    out->dt_s = sqlite3_column_double(st, 1);
+    for (int k = 0; k < PIPELINE_SERIES_COUNT; k++) {
+        const void *b = sqlite3_column_blob(st, 2 + k);
+        size_t bytes = (size_t)sqlite3_column_bytes(st, 2 + k);
+        out->col[k] = buf + (size_t)k * (size_t)n;
+        if (bytes != (size_t)n * sizeof(double)) {
+            free(buf);
+            store_series_init(out);
+            ret = tw_error_set(err, TW_EDB, 0, NULL, "trip %lld: corrupt series column %d",
+                               (long long)trip_id, k);
             goto out_reset;
         }
-        double *buf = malloc(((size_t)n ? (size_t)n : 1) * PIPELINE_SERIES_COUNT * sizeof *buf);
-        if (!buf) {
-            ret = tw_error_set(err, TW_ENOMEM, 0, NULL, "out of memory (series)");
-            goto out_reset;
-        }
-        out->n = (size_t)n;
-        out->dt_s = sqlite3_column_double(st, 1);
-        for (int k = 0; k < PIPELINE_SERIES_COUNT; k++) {
-            const void *b = sqlite3_column_blob(st, 2 + k);
-            size_t bytes = (size_t)sqlite3_column_bytes(st, 2 + k);
-            out->col[k] = buf + (size_t)k * (size_t)n;
-            if (bytes != (size_t)n * sizeof(double)) {
-                free(buf);
-                store_series_init(out);
-                ret = tw_error_set(err, TW_EDB, 0, NULL, "trip %lld: corrupt series column %d",
-                                   (long long)trip_id, k);
-                goto out_reset;
-            }
-            if (bytes)
-                memcpy(out->col[k], b, bytes);
-        }
+        if (bytes)
+            memcpy(out->col[k], b, bytes);
     }
 out_reset:
     store_stmt_done(st);

@@ -207,27 +207,12 @@ static tw_status store_trip_read(sqlite3_stmt *st, store_trip *t, tw_error *err)
 tw_status store_trip_get(store *s, int64_t id, store_trip *out, tw_error *err)
 {
     sqlite3_stmt *st = NULL;
-    tw_status ret = store_stmt(s, STORE_SQL_TRIP_GET, &st, err);
+    store_trip_init(out);
+    tw_status ret = store_row_by_id(s, STORE_SQL_TRIP_GET, id, "trip", "read trip", &st, err);
     if (ret != TW_OK)
         return ret;
-    store_trip_init(out);
-    int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc != SQLITE_OK) {
-        ret = store_fail(s, rc, "bind trip", err);
-        goto out_reset;
-    }
-    rc = sqlite3_step(st);
-    if (rc == SQLITE_DONE) {
-        ret = tw_error_set(err, TW_ENOENT, 0, NULL, "no trip %lld", (long long)id);
-        goto out_reset;
-    }
-    if (rc != SQLITE_ROW) {
-        ret = store_fail(s, rc, "read trip", err);
-        goto out_reset;
-    }
     if ((ret = store_trip_read(st, out, err)) != TW_OK)
         store_trip_cleanup(out);
-out_reset:
     store_stmt_done(st);
     return ret;
 }
@@ -236,37 +221,22 @@ tw_status store_trip_raw(store *s, int64_t id, void **data, size_t *len, char *c
                          tw_error *err)
 {
     sqlite3_stmt *st = NULL;
-    tw_status ret = store_stmt(s, STORE_SQL_TRIP_RAW_GET, &st, err);
+    tw_status ret =
+        store_row_by_id(s, STORE_SQL_TRIP_RAW_GET, id, "trip", "read raw upload", &st, err);
     if (ret != TW_OK)
         return ret;
-    int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc != SQLITE_OK) {
-        ret = store_fail(s, rc, "bind trip", err);
+    const void *b = sqlite3_column_blob(st, 0);
+    size_t n = (size_t)sqlite3_column_bytes(st, 0);
+    void *copy = malloc(n ? n : 1);
+    if (!copy) {
+        ret = tw_error_set(err, TW_ENOMEM, 0, NULL, "out of memory (raw upload)");
         goto out_reset;
     }
-    rc = sqlite3_step(st);
-    if (rc == SQLITE_DONE) {
-        ret = tw_error_set(err, TW_ENOENT, 0, NULL, "no trip %lld", (long long)id);
-        goto out_reset;
-    }
-    if (rc != SQLITE_ROW) {
-        ret = store_fail(s, rc, "read raw upload", err);
-        goto out_reset;
-    }
-    {
-        const void *b = sqlite3_column_blob(st, 0);
-        size_t n = (size_t)sqlite3_column_bytes(st, 0);
-        void *copy = malloc(n ? n : 1);
-        if (!copy) {
-            ret = tw_error_set(err, TW_ENOMEM, 0, NULL, "out of memory (raw upload)");
-            goto out_reset;
-        }
-        if (n)
-            memcpy(copy, b, n);
-        store_col_text(st, 1, ctype, STORE_CTYPE_MAX);
-        *data = copy;
-        *len = n;
-    }
+    if (n)
+        memcpy(copy, b, n);
+    store_col_text(st, 1, ctype, STORE_CTYPE_MAX);
+    *data = copy;
+    *len = n;
 out_reset:
     store_stmt_done(st);
     return ret;
@@ -330,21 +300,9 @@ out_reset:
 static tw_status store_trip_exists(store *s, int64_t id, tw_error *err)
 {
     sqlite3_stmt *st = NULL;
-    tw_status ret = store_stmt(s, STORE_SQL_TRIP_EXISTS, &st, err);
-    if (ret != TW_OK)
-        return ret;
-    int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc != SQLITE_OK) {
-        ret = store_fail(s, rc, "bind trip", err);
-        goto out_reset;
-    }
-    rc = sqlite3_step(st);
-    if (rc == SQLITE_DONE)
-        ret = tw_error_set(err, TW_ENOENT, 0, NULL, "no trip %lld", (long long)id);
-    else if (rc != SQLITE_ROW)
-        ret = store_fail(s, rc, "read trip", err);
-out_reset:
-    store_stmt_done(st);
+    tw_status ret = store_row_by_id(s, STORE_SQL_TRIP_EXISTS, id, "trip", "read trip", &st, err);
+    if (ret == TW_OK)
+        store_stmt_done(st);
     return ret;
 }
 
