@@ -62,7 +62,6 @@ void doctor_options_default(doctor_options *o)
     o->hac_lags_s = 30;
     o->refit_iterations = 4;
     o->preprocess = DOCTOR_PP_DIAGNOSTIC;
-    o->threads = 1;
 }
 
 /* ---- per-trip working state of one view --------------------------------- */
@@ -466,6 +465,9 @@ typedef struct dstep {
     int other_ok;
     double alt_value, alt_t;     /* with another slope smoothing */
     int fragile;                 /* 1: the evidence does not survive it */
+    int weak_alone;              /* 1: not significant without the un-named effects, or
+                                    applying the named ones alone does not shrink the gap */
+    double t_alone;              /* t of the named effects fitted without the others */
 } dstep;
 
 typedef struct dresult {
@@ -1035,6 +1037,15 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
                                 ? ": the evidence survives"
                                 : ": the evidence does NOT survive a change of pre-processing");
         }
+        if (c->opt->preprocess != DOCTOR_PP_DIAGNOSTIC && d->fragile && len > 0 &&
+            (size_t)len < sizeof evidence)
+            len += snprintf(evidence + len, sizeof evidence - (size_t)len,
+                            ": FRAGILE, not named");
+        if (d->weak_alone && len > 0 && (size_t)len < sizeof evidence)
+            len += snprintf(evidence + len, sizeof evidence - (size_t)len,
+                            "; without the effects that are not named it is no longer "
+                            "significant (t = %.1f) or no longer shrinks the gap: not named",
+                            d->t_alone);
         if (c->opt->preprocess == DOCTOR_PP_DIAGNOSTIC && len > 0 && (size_t)len < sizeof evidence)
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
                             "; with slope smoothing %g s instead of %g s: %.4g %s (t = %.1f)%s",
@@ -1066,6 +1077,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
             !cJSON_AddNumberToObject(o, "t", d->t) ||
             !cJSON_AddBoolToObject(o, "ambiguous", d->ambiguous) ||
             !cJSON_AddBoolToObject(o, "fragile", d->fragile) ||
+            !cJSON_AddBoolToObject(o, "weak_alone", d->weak_alone) ||
             !cJSON_AddStringToObject(o, "evidence", evidence)) {
             st = TW_ENOMEM;
             goto out_free;
@@ -1093,7 +1105,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
                 st = TW_ENOMEM;
                 goto out_free;
             }
-        } else if (d->fragile) {
+        } else if (d->fragile || d->weak_alone) {
             /* reported in steps, not named */
         } else if (!cJSON_AddItemToArray(named, cJSON_CreateString(e->id)) ||
                    !cJSON_AddNumberToObject(pe, e->parameter, d->value)) {
@@ -1372,6 +1384,28 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     st = select_effects(&c, sel, n, res, err);
     if (st)
         goto out_free;
+    /* backward elimination: a step made redundant by later ones (joint |t|
+     * below the threshold) drops out, weakest first */
+    while (res->n_steps > 0) {
+        double v[KMAX], t[KMAX];
+        st = values_on(&c, sel, n, res, res->theta, v, t, NULL, err);
+        if (st)
+            goto out_free;
+        int weakest = -1;
+        for (int i = 0; i < res->n_steps; i++)
+            if (!(fabs(t[i]) >= opt.t_min) && (weakest < 0 || fabs(t[i]) < fabs(t[weakest])))
+                weakest = i;
+        for (int i = 0; i < res->n_steps; i++) {
+            res->theta[res->steps[i].effect] = v[i];
+            res->steps[i].value = v[i];
+        }
+        if (weakest < 0)
+            break;
+        res->theta[res->steps[weakest].effect] = theta0[res->steps[weakest].effect];
+        memmove(&res->steps[weakest], &res->steps[weakest + 1],
+                (size_t)(res->n_steps - weakest - 1) * sizeof res->steps[0]);
+        res->n_steps--;
+    }
     /* does the evidence survive other pre-processing? */
     if (res->n_steps > 0) {
         double se_sel[KMAX], v_oth[KMAX], t_oth[KMAX], se_oth[KMAX], v_alt[KMAX], t_alt[KMAX],
@@ -1388,16 +1422,64 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
             d->other_value = v_oth[i];
             d->other_t = t_oth[i];
             d->other_ok = isfinite(d->other_t);
-            if (!diag_sel)
-                continue;
-            d->alt_value = v_alt[i];
-            d->alt_t = t_alt[i];
+            /* diagnostic selection: checked against another slope smoothing;
+             * profile selection: against the diagnostic view */
+            d->alt_value = diag_sel ? v_alt[i] : v_oth[i];
+            d->alt_t = diag_sel ? t_alt[i] : t_oth[i];
+            double se_a = diag_sel ? se_alt[i] : se_oth[i];
             double base = c.fx[d->effect].baseline;
             double tol = 0.25 * fabs(d->value - base) +
-                         2.0 * sqrt(se_sel[i] * se_sel[i] + se_alt[i] * se_alt[i]);
+                         2.0 * sqrt(se_sel[i] * se_sel[i] + se_a * se_a);
             d->fragile = !(fabs(d->alt_t) >= opt.t_min / 2.0 &&
                            (d->alt_value - base) * (d->value - base) > 0.0 &&
                            fabs(d->alt_value - d->value) <= tol);
+        }
+    }
+    /* the named effects alone (ambiguous and fragile ones at baseline): their
+     * values are what apply would set, and each must still be significant */
+    {
+        dresult *named = res_other; /* reused as scratch */
+        memset(named, 0, sizeof *named);
+        int map[KMAX];
+        for (int i = 0; i < res->n_steps; i++)
+            if (!res->steps[i].ambiguous && !res->steps[i].fragile) {
+                map[named->n_steps] = i;
+                named->steps[named->n_steps++] = res->steps[i];
+            }
+        memcpy(named->theta, theta0, ne * sizeof(double));
+        for (int i = 0; i < named->n_steps; i++)
+            named->theta[named->steps[i].effect] = named->steps[i].value;
+        if (named->n_steps > 0) {
+            double v[KMAX], t[KMAX], sd[KMAX];
+            st = values_on(&c, sel, n, named, named->theta, v, t, sd, err);
+            if (st)
+                goto out_free;
+            for (int i = 0; i < named->n_steps; i++) {
+                dstep *d = &res->steps[map[i]];
+                d->t_alone = t[i];
+                d->weak_alone = !(fabs(t[i]) >= opt.t_min);
+            }
+            (void)v;
+            (void)sd;
+            /* and applying them (joint values, the others at baseline) must
+             * shrink the gap on the fitting and the held-out trips */
+            double th[NE_MAX];
+            memcpy(th, theta0, ne * sizeof *th);
+            for (int i = 0; i < named->n_steps; i++)
+                th[named->steps[i].effect] = named->steps[i].value;
+            summary f0, f1, h0, h1;
+            st = summarise(&c, sel, n, theta0, 0, &f0, err);
+            if (!st)
+                st = summarise(&c, sel, n, th, 0, &f1, err);
+            if (!st)
+                st = summarise(&c, sel, n, theta0, 1, &h0, err);
+            if (!st)
+                st = summarise(&c, sel, n, th, 1, &h1, err);
+            if (st)
+                goto out_free;
+            int worse = f1.rss >= f0.rss || (h0.n > 0.0 && h1.rss >= h0.rss);
+            for (int i = 0; worse && i < named->n_steps; i++)
+                res->steps[map[i]].weak_alone = 1;
         }
     }
     report = cJSON_CreateObject();
@@ -1429,7 +1511,7 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     if (calibrated) {
         *calibrated = *veh;
         for (int i = 0; i < res->n_steps; i++)
-            if (!res->steps[i].ambiguous && !res->steps[i].fragile)
+            if (!res->steps[i].ambiguous && !res->steps[i].fragile && !res->steps[i].weak_alone)
                 *theta_ptr(calibrated, &c.fx[res->steps[i].effect]) = res->steps[i].value;
     }
     *report_out = report;
@@ -1511,6 +1593,7 @@ tw_status doctor_format_text(const cJSON *r, int (*sink)(void *, const char *, s
         const cJSON *ci = cJSON_GetObjectItemCaseSensitive(w, "ci95");
         const cJSON *amb = cJSON_GetObjectItemCaseSensitive(w, "ambiguous");
         const cJSON *frag = cJSON_GetObjectItemCaseSensitive(w, "fragile");
+        const cJSON *weak = cJSON_GetObjectItemCaseSensitive(w, "weak_alone");
         bad |= sinkf(sink, ctx, "   %s %s = %.4g %s, 95 %% [%.4g, %.4g]%s\n      %s\n",
                      cJSON_GetObjectItemCaseSensitive(w, "effect")->valuestring,
                      cJSON_GetObjectItemCaseSensitive(w, "parameter")->valuestring,
@@ -1518,6 +1601,7 @@ tw_status doctor_format_text(const cJSON *r, int (*sink)(void *, const char *, s
                      cJSON_GetArrayItem(ci, 0)->valuedouble, cJSON_GetArrayItem(ci, 1)->valuedouble,
                      cJSON_IsTrue(amb)    ? "  (AMBIGUOUS: not named)"
                      : cJSON_IsTrue(frag) ? "  (FRAGILE: not named)"
+                     : cJSON_IsTrue(weak) ? "  (NOT SIGNIFICANT ALONE: not named)"
                                           : "",
                      cJSON_GetObjectItemCaseSensitive(w, "evidence")->valuestring);
         any = 1;

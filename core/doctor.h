@@ -54,7 +54,6 @@ typedef struct doctor_options {
     int hac_lags_s;         /* Newey-West lags (30 s) */
     int refit_iterations;   /* Gauss-Newton iterations of the joint refit (4) */
     doctor_preprocess preprocess;
-    int threads;            /* worker threads across trips (1) */
 } doctor_options;
 
 void doctor_options_default(doctor_options *o);

@@ -43,7 +43,7 @@ static const vehicle_effect_info effects_[] = {
     EFFECT_(rotational_inertia, inertial_mass_kg, "kg", 0.0, 0.0, 200.0),
     EFFECT_(aero_drag, cda_delta_m2, "m^2", 0.0, -1.0, 2.0),
     EFFECT_(rolling_resistance, crr_delta, "-", 0.0, -0.05, 0.1),
-    EFFECT_(payload, payload_delta_kg, "kg", 0.0, -300.0, 500.0),
+    EFFECT_(payload, payload_delta_kg, "kg", 0.0, -100.0, 500.0), /* -100: no rider, light bike */
     EFFECT_(headwind, headwind_ms, "m/s", 0.0, -30.0, 30.0),
     EFFECT_(regen_limit, regen_torque_scale, "-", 1.0, 0.0, 10.0),
     EFFECT_(drivetrain_drag, drag_torque_nm, "Nm", 0.0, -20.0, 50.0),

@@ -395,7 +395,6 @@ tw_status srv_job_diagnose(store *s, const store_job *job, const srv_job_env *en
         dt[i].holdout = set->holdout[i];
     }
     doctor_options_default(&opt);
-    opt.threads = 2;
     if ((st = doctor_run(v, dt, set->n, &opt, &report, NULL, err)) != TW_OK)
         goto out_free;
     if (srv_an_add_vehicle(report, jv->valuestring, v->version) != TW_OK) {
