@@ -193,6 +193,16 @@ out_reset:
     return ret;
 }
 
+tw_status store_exec_bound(store *s, sqlite3_stmt *st, int bind_rc, const char *bind_what,
+                           const char *what, tw_error *err)
+{
+    if (bind_rc != SQLITE_OK) {
+        store_stmt_done(st);
+        return store_fail(s, bind_rc, bind_what, err);
+    }
+    return store_exec_stmt(s, st, what, err);
+}
+
 static tw_status store_simple(store *s, store_sql id, const char *what, tw_error *err)
 {
     sqlite3_stmt *st = NULL;

@@ -181,5 +181,10 @@ tw_status store_col_strdup(sqlite3_stmt *st, int i, char **out, tw_error *err);
 
 /* Run one statement that returns no rows (step to DONE). */
 tw_status store_exec_stmt(store *s, sqlite3_stmt *st, const char *what, tw_error *err);
+/* store_exec_stmt once the binds are done: bind_rc is the code of the binds
+ * (the first that failed, else SQLITE_OK); a failed bind is reported as
+ * bind_what ("bind trip") and not stepped. st is reset either way. */
+tw_status store_exec_bound(store *s, sqlite3_stmt *st, int bind_rc, const char *bind_what,
+                           const char *what, tw_error *err);
 
 #endif /* TW_STORE_INTERNAL_H */

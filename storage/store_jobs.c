@@ -65,11 +65,7 @@ tw_status store_job_enqueue(store *s, const char *kind, int64_t trip_id, const c
         rc = trip_id > 0 ? sqlite3_bind_int64(st, 3, trip_id) : sqlite3_bind_null(st, 3);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 4, now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind job", err);
-    }
-    if ((ret = store_exec_stmt(s, st, "insert job", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind job", "insert job", err)) != TW_OK)
         return ret;
     *job_id = sqlite3_last_insert_rowid(store_db(s));
     return TW_OK;
@@ -88,11 +84,7 @@ static tw_status store_job_trip_status(store *s, int64_t trip_id, const char *st
     int rc = sqlite3_bind_int64(st, 1, trip_id);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_text(st, 2, status, -1, SQLITE_STATIC);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind trip status", err);
-    }
-    return store_exec_stmt(s, st, "set trip status", err);
+    return store_exec_bound(s, st, rc, "bind trip status", "set trip status", err);
 }
 
 tw_status store_job_claim(store *s, double now_s, store_job *out, int *claimed, tw_error *err)
@@ -154,20 +146,22 @@ tw_status store_job_progress(store *s, int64_t id, double progress, tw_error *er
     int rc = sqlite3_bind_int64(st, 1, id);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 2, progress < 0 ? 0 : progress > 1 ? 1 : progress);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind progress", err);
-    }
-    return store_exec_stmt(s, st, "job progress", err);
+    return store_exec_bound(s, st, rc, "bind progress", "job progress", err);
 }
 
-/* Run a job-update statement that RETURNING trip_id; OUT *trip_id (0 none). */
-static tw_status store_job_update_returning(store *s, sqlite3_stmt *st, int64_t *trip_id,
+/* Run a job-update statement that RETURNING trip_id; OUT *trip_id (0 none).
+ * bind_rc and bind_what as for store_exec_bound; st is reset either way. */
+static tw_status store_job_update_returning(store *s, sqlite3_stmt *st, int bind_rc,
+                                            const char *bind_what, int64_t *trip_id,
                                             const char *what, tw_error *err)
 {
     tw_status ret = TW_OK;
     int rc;
     *trip_id = 0;
+    if (bind_rc != SQLITE_OK) {
+        store_stmt_done(st);
+        return store_fail(s, bind_rc, bind_what, err);
+    }
     while ((rc = sqlite3_step(st)) == SQLITE_ROW)
         *trip_id = sqlite3_column_int64(st, 0);
     if (rc != SQLITE_DONE)
@@ -191,12 +185,8 @@ tw_status store_job_fail(store *s, int64_t id, const char *error_json, double no
         rc = sqlite3_bind_text(st, 2, error_json, -1, SQLITE_STATIC);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 3, now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind job failure", err);
-        goto out_rollback;
-    }
-    if ((ret = store_job_update_returning(s, st, &trip_id, "fail job", err)) != TW_OK)
+    if ((ret = store_job_update_returning(s, st, rc, "bind job failure", &trip_id, "fail job",
+                                          err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_job_trip_status(s, trip_id, "failed", err)) != TW_OK)
         goto out_rollback;
@@ -220,11 +210,7 @@ tw_status store_job_succeed(store *s, int64_t id, const char *result_json, doubl
         rc = store_bind_text(st, 2, result_json, 0);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 3, now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind job result", err);
-    }
-    return store_exec_stmt(s, st, "complete job", err);
+    return store_exec_bound(s, st, rc, "bind job result", "complete job", err);
 }
 
 tw_status store_job_requeue(store *s, int64_t id, tw_error *err)
@@ -237,12 +223,8 @@ tw_status store_job_requeue(store *s, int64_t id, tw_error *err)
     if ((ret = store_stmt(s, STORE_SQL_JOB_REQUEUE, &st, err)) != TW_OK)
         goto out_rollback;
     int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind job", err);
-        goto out_rollback;
-    }
-    if ((ret = store_job_update_returning(s, st, &trip_id, "requeue job", err)) != TW_OK)
+    if ((ret = store_job_update_returning(s, st, rc, "bind job", &trip_id, "requeue job",
+                                          err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_job_trip_status(s, trip_id, "queued", err)) != TW_OK)
         goto out_rollback;

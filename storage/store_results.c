@@ -45,12 +45,7 @@ static tw_status store_series_put(store *s, const store_results *r, tw_error *er
     for (int k = 0; rc == SQLITE_OK && k < PIPELINE_SERIES_COUNT; k++)
         rc = sqlite3_bind_blob64(st, 4 + k, buf + (size_t)k * n, (sqlite3_uint64)(n * sizeof *buf),
                                  SQLITE_STATIC);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind series", err);
-        goto out_free;
-    }
-    ret = store_exec_stmt(s, st, "write series", err);
+    ret = store_exec_bound(s, st, rc, "bind series", "write series", err);
 out_free:
     free(buf);
     return ret;
@@ -88,11 +83,7 @@ static tw_status store_metrics_put(store *s, const store_results *r, tw_error *e
         rc = sqlite3_bind_text(st, 12, r->metrics_json, -1, SQLITE_STATIC);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 13, r->now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind metrics", err);
-    }
-    return store_exec_stmt(s, st, "write metrics", err);
+    return store_exec_bound(s, st, rc, "bind metrics", "write metrics", err);
 }
 
 static tw_status store_results_trip(store *s, const store_results *r, tw_error *err)
@@ -107,11 +98,7 @@ static tw_status store_results_trip(store *s, const store_results *r, tw_error *
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_text(st, 3, r->warnings_json ? r->warnings_json : "[]", -1,
                                SQLITE_STATIC);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind trip", err);
-    }
-    if ((ret = store_exec_stmt(s, st, "mark trip simulated", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind trip", "mark trip simulated", err)) != TW_OK)
         return ret;
     if (sqlite3_changes(store_db(s)) == 0)
         return tw_error_set(err, TW_ENOENT, 0, NULL, "trip %lld was deleted",
@@ -138,12 +125,7 @@ tw_status store_results_save(store *s, const store_results *r, tw_error *err)
         rc = store_bind_text(st, 2, r->result_json, 0);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 3, r->now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind job result", err);
-        goto out_rollback;
-    }
-    if ((ret = store_exec_stmt(s, st, "complete job", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind job result", "complete job", err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_commit(s, err)) != TW_OK)
         goto out_rollback;

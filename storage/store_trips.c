@@ -37,11 +37,7 @@ static tw_status store_trip_job(store *s, int64_t trip_id, double now_s, int64_t
         rc = sqlite3_bind_int64(st, 3, trip_id);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 4, now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind job", err);
-    }
-    if ((ret = store_exec_stmt(s, st, "insert job", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind job", "insert job", err)) != TW_OK)
         return ret;
     *job_id = sqlite3_last_insert_rowid(store_db(s));
     return TW_OK;
@@ -138,12 +134,7 @@ tw_status store_trip_insert(store *s, const store_trip_new *t, int64_t *trip_id,
         rc = sqlite3_bind_int64(st, 9, (sqlite3_int64)t->raw_len);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_text(st, 10, t->sha256_hex, -1, SQLITE_STATIC);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind trip", err);
-        goto out_rollback;
-    }
-    if ((ret = store_exec_stmt(s, st, "insert trip", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind trip", "insert trip", err)) != TW_OK)
         goto out_rollback;
     id = sqlite3_last_insert_rowid(store_db(s));
 
@@ -153,12 +144,7 @@ tw_status store_trip_insert(store *s, const store_trip_new *t, int64_t *trip_id,
     if (rc == SQLITE_OK) /* SQLITE_STATIC: the upload buffer outlives the step */
         rc = sqlite3_bind_blob64(st, 2, t->raw_len ? t->raw : "", (sqlite3_uint64)t->raw_len,
                                  SQLITE_STATIC);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind raw upload", err);
-        goto out_rollback;
-    }
-    if ((ret = store_exec_stmt(s, st, "insert raw upload", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind raw upload", "insert raw upload", err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_trip_job(s, id, t->now_s, &jid, err)) != TW_OK)
         goto out_rollback;
@@ -317,12 +303,7 @@ tw_status store_trip_delete(store *s, int64_t id, tw_error *err)
     if ((ret = store_stmt(s, STORE_SQL_TRIP_DELETE, &st, err)) != TW_OK)
         goto out_rollback;
     int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind trip", err);
-        goto out_rollback;
-    }
-    if ((ret = store_exec_stmt(s, st, "delete trip", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind trip", "delete trip", err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_commit(s, err)) != TW_OK)
         goto out_rollback;
@@ -348,12 +329,7 @@ tw_status store_trip_resimulate(store *s, int64_t id, double now_s, int64_t *job
     int rc = sqlite3_bind_int64(st, 1, id);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_text(st, 2, "queued", -1, SQLITE_STATIC);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind trip", err);
-        goto out_rollback;
-    }
-    if ((ret = store_exec_stmt(s, st, "mark trip queued", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind trip", "mark trip queued", err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_commit(s, err)) != TW_OK)
         goto out_rollback;

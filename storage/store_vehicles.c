@@ -96,11 +96,7 @@ static tw_status store_vehicle_head(store *s, const char *id, const char *name, 
         rc = sqlite3_bind_text(st, version == 1 ? 2 : 3, name, -1, SQLITE_STATIC);
     if (rc == SQLITE_OK)
         rc = version == 1 ? sqlite3_bind_double(st, 3, now_s) : sqlite3_bind_int(st, 2, version);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        return store_fail(s, rc, "bind vehicle", err);
-    }
-    return store_exec_stmt(s, st, "write vehicle", err);
+    return store_exec_bound(s, st, rc, "bind vehicle", "write vehicle", err);
 }
 
 tw_status store_vehicle_put(store *s, const char *id, const char *name, const char *profile_json,
@@ -124,12 +120,8 @@ tw_status store_vehicle_put(store *s, const char *id, const char *name, const ch
         rc = sqlite3_bind_text(st, 3, profile_json, -1, SQLITE_STATIC);
     if (rc == SQLITE_OK)
         rc = sqlite3_bind_double(st, 4, now_s);
-    if (rc != SQLITE_OK) {
-        store_stmt_done(st);
-        ret = store_fail(s, rc, "bind vehicle version", err);
-        goto out_rollback;
-    }
-    if ((ret = store_exec_stmt(s, st, "insert vehicle version", err)) != TW_OK)
+    if ((ret = store_exec_bound(s, st, rc, "bind vehicle version", "insert vehicle version",
+                                err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_commit(s, err)) != TW_OK)
         goto out_rollback;
