@@ -1238,6 +1238,128 @@ static tw_status view_alloc(dview *v, size_t ne)
     return ok ? TW_OK : TW_ENOMEM;
 }
 
+/* Statistics of the residual with column col's contribution delta taken
+ * back out (linearised): y' = y + delta s_col. OUT *dst. */
+static void stats_without(const doctor_ctx *c, const allstats *src, int col, double delta,
+                          allstats *dst)
+{
+    *dst = *src;
+    fstats *all[FOLD_MAX + 1];
+    const fstats *from[FOLD_MAX + 1];
+    int nf = 0;
+    for (int f = 0; f < src->n_folds; f++) {
+        all[nf] = &dst->fold[f];
+        from[nf++] = &src->fold[f];
+    }
+    all[nf] = &dst->hold;
+    from[nf++] = &src->hold;
+    for (int f = 0; f < nf; f++) {
+        const fstats *a = from[f];
+        fstats *d = all[f];
+        d->yy = a->yy + 2.0 * delta * a->b[col] + delta * delta * a->G[col][col];
+        for (size_t m = 0; m < c->ne; m++)
+            d->b[m] = a->b[m] + delta * a->G[m][col];
+        d->e_sim = a->e_sim - delta * a->sx[col];
+    }
+}
+
+/* Exchange pass: could another effect stand in for a selected step? Each
+ * step is tried against every unselected effect (linear screen at the
+ * current point, then a nonlinear refit); a replacement that fits better
+ * takes the step's place (forward selection can pick a single effect that
+ * mimics two true ones first), and one the data cannot tell from the step
+ * makes the step ambiguous. */
+static tw_status exchange_steps(doctor_ctx *c, dview *views, size_t nv, dresult *res,
+                                const double *theta0, tw_error *err)
+{
+    tw_status st = TW_OK;
+    allstats *s = malloc(sizeof *s), *s2 = malloc(sizeof *s2);
+    if (!s || !s2) {
+        free(s);
+        free(s2);
+        return TW_ENOMEM;
+    }
+    const unsigned all_mask = (1u << c->ne) - 1u;
+    for (int pass = 0; pass < 3 && res->n_steps > 0; pass++) {
+        int set[KMAX], k = res->n_steps, changed = 0;
+        for (int i = 0; i < k; i++)
+            set[i] = res->steps[i].effect;
+        if ((st = compute_state(c, views, nv, res->theta, all_mask, err)))
+            goto out_free;
+        stats_build(c, views, nv, s);
+        fit_eval cur;
+        evaluate(c, s, set, k, &cur);
+        if (!cur.ok)
+            break;
+        cur.rss = rss_of_sum(c, s, set, k, cur.beta);
+        double n_eff = n_effective(c, views, nv, set, k, cur.beta, NULL);
+        for (int i = 0; i < k && !changed; i++) {
+            /* the residual as if step i had not been added */
+            stats_without(c, s, set[i], res->theta[set[i]] - theta0[set[i]], s2);
+            for (size_t j = 0; j < c->ne && !changed; j++) {
+                int in_set = 0;
+                for (int m = 0; m < k; m++)
+                    in_set |= set[m] == (int)j;
+                if (in_set)
+                    continue;
+                int idx[KMAX];
+                memcpy(idx, set, (size_t)k * sizeof *idx);
+                idx[i] = (int)j;
+                fit_eval e;
+                evaluate(c, s2, idx, k, &e);
+                if (!e.ok)
+                    continue;
+                if (e.rss >= cur.rss) {
+                    if (!told_apart(c, &cur, &e, n_eff / cur.n, 0.0) &&
+                        !res->steps[i].ambiguous && res->steps[i].n_alt < NE_MAX) {
+                        res->steps[i].ambiguous = 1;
+                        res->steps[i].alt[res->steps[i].n_alt++] = (int)j;
+                    }
+                    continue;
+                }
+                /* the linear screen prefers j: refit for real */
+                double th[NE_MAX];
+                memcpy(th, res->theta, c->ne * sizeof *th);
+                th[set[i]] = theta0[set[i]];
+                if ((st = refit(c, views, nv, idx, k, th, err)))
+                    goto out_free;
+                stats_build(c, views, nv, s);
+                fit_eval ne_;
+                evaluate(c, s, idx, k, &ne_);
+                if (!ne_.ok)
+                    continue;
+                ne_.rss = rss_of_sum(c, s, idx, k, ne_.beta);
+                if (told_apart(c, &ne_, &cur, n_eff / cur.n, 0.0)) {
+                    /* clearly better: j takes the step's place */
+                    memcpy(res->theta, th, c->ne * sizeof *th);
+                    res->steps[i].effect = (int)j;
+                    res->steps[i].value = th[j];
+                    res->steps[i].ambiguous = 0;
+                    res->steps[i].n_alt = 0;
+                    changed = 1;
+                } else if (!told_apart(c, &cur, &ne_, n_eff / cur.n, 0.0) &&
+                           res->steps[i].n_alt < NE_MAX) {
+                    res->steps[i].ambiguous = 1;
+                    res->steps[i].alt[res->steps[i].n_alt++] = (int)j;
+                }
+                /* the refit moved the views' state: rebuild before going on */
+                if (!changed) {
+                    if ((st = compute_state(c, views, nv, res->theta, all_mask, err)))
+                        goto out_free;
+                    stats_build(c, views, nv, s);
+                    stats_without(c, s, set[i], res->theta[set[i]] - theta0[set[i]], s2);
+                }
+            }
+        }
+        if (!changed)
+            break;
+    }
+out_free:
+    free(s);
+    free(s2);
+    return st;
+}
+
 /* Joint refit of the selected set on another view, from theta: OUT the
  * values, t-statistics and HAC standard errors per step (any may be NULL). */
 static tw_status values_on(doctor_ctx *c, dview *views, size_t nv, const dresult *r,
@@ -1406,6 +1528,9 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
                 (size_t)(res->n_steps - weakest - 1) * sizeof res->steps[0]);
         res->n_steps--;
     }
+    st = exchange_steps(&c, sel, n, res, theta0, err);
+    if (st)
+        goto out_free;
     /* does the evidence survive other pre-processing? */
     if (res->n_steps > 0) {
         double se_sel[KMAX], v_oth[KMAX], t_oth[KMAX], se_oth[KMAX], v_alt[KMAX], t_alt[KMAX],
