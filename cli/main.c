@@ -45,6 +45,17 @@ static void usage(FILE *f)
           f);
 }
 
+/* The value of --payload-kg for command cmd ("simulate"): a number >= 0,
+ * OUT *kg. 0, or EXIT_BAD_INPUT with the reason on stderr. */
+static int parse_payload_kg(const char *cmd, const char *text, double *kg)
+{
+    if (cli_parse_double(text, kg) != 0 || *kg < 0) {
+        fprintf(stderr, "tripwatt %s: --payload-kg needs a number >= 0\n", cmd);
+        return EXIT_BAD_INPUT;
+    }
+    return 0;
+}
+
 static void print_metrics_text(const char *file, const trip_metrics *m, const trip_channels *ch)
 {
     printf("trip            %s\n", file);
@@ -83,10 +94,8 @@ static int cmd_simulate(int argc, char **argv)
         else if (strcmp(argv[i], "--series") == 0)
             series = 1;
         else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
-                fprintf(stderr, "tripwatt simulate: --payload-kg needs a number >= 0\n");
+            if (parse_payload_kg("simulate", argv[++i], &payload) != 0)
                 return EXIT_BAD_INPUT;
-            }
         } else if (strcmp(argv[i], "--json") == 0)
             json = 1;
         else if (!file && (argv[i][0] != '-' || strcmp(argv[i], "-") == 0))
@@ -165,10 +174,8 @@ static int cmd_sweep(int argc, char **argv)
         else if (strcmp(argv[i], "--speeds") == 0 && i + 1 < argc)
             speeds = argv[++i];
         else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
-                fprintf(stderr, "tripwatt sweep: --payload-kg needs a number >= 0\n");
+            if (parse_payload_kg("sweep", argv[++i], &payload) != 0)
                 return EXIT_BAD_INPUT;
-            }
         } else if (strcmp(argv[i], "--json") == 0)
             json = 1;
         else {
@@ -383,10 +390,8 @@ static int cmd_sensitivity(int argc, char **argv)
                 return EXIT_BAD_INPUT;
             }
         } else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
-                fprintf(stderr, "tripwatt sensitivity: --payload-kg needs a number >= 0\n");
+            if (parse_payload_kg("sensitivity", argv[++i], &payload) != 0)
                 return EXIT_BAD_INPUT;
-            }
         } else if (strcmp(argv[i], "--json") == 0)
             json = 1;
         else if (!file && (argv[i][0] != '-' || strcmp(argv[i], "-") == 0))
@@ -463,10 +468,8 @@ static int cmd_scenarios(int argc, char **argv)
         else if (strcmp(argv[i], "--scenarios") == 0 && i + 1 < argc)
             snprintf(slist, sizeof slist, "%s", argv[++i]);
         else if (strcmp(argv[i], "--payload-kg") == 0 && i + 1 < argc) {
-            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
-                fprintf(stderr, "tripwatt scenarios: --payload-kg needs a number >= 0\n");
+            if (parse_payload_kg("scenarios", argv[++i], &payload) != 0)
                 return EXIT_BAD_INPUT;
-            }
         } else if (strcmp(argv[i], "--json") == 0)
             json = 1;
         else if (argv[i][0] != '-' && n_files < 64)
@@ -579,10 +582,8 @@ static int cmd_diagnose(int argc, char **argv)
                 return EXIT_BAD_INPUT;
             }
         } else if (strcmp(a, "--payload-kg") == 0 && i + 1 < argc) {
-            if (cli_parse_double(argv[++i], &payload) != 0 || payload < 0) {
-                fprintf(stderr, "tripwatt diagnose: --payload-kg needs a number >= 0\n");
+            if (parse_payload_kg("diagnose", argv[++i], &payload) != 0)
                 return EXIT_BAD_INPUT;
-            }
         } else if (a[0] != '-' && n < MAX_TRIPS) {
             trips[n].id = a;
             trips[n].payload_kg = payload;
