@@ -59,6 +59,45 @@ static size_t client_write(char *p, size_t size, size_t n, void *ctx)
     return client_buf_add(ctx, p, size * n) == 0 ? size * n : 0;
 }
 
+/* One "--name value" option of a parser: where its value goes in the
+ * parser's args struct (client_args or client_an_args). */
+typedef struct client_opt {
+    const char *name;
+    size_t off;
+} client_opt;
+
+/* When argv[*i] is one of opts[0..n), point that member of args at the next
+ * argument (borrowed from argv) and step *i past it. 1 when taken, 0 when
+ * argv[*i] is none of them, -1 (the reason on stderr) when its value is
+ * missing. */
+static int client_take_option(int argc, char **argv, int *i, const client_opt *opts, size_t n,
+                              void *args)
+{
+    const char *s = argv[*i];
+    for (size_t k = 0; k < n; k++) {
+        if (strcmp(s, opts[k].name) != 0)
+            continue;
+        if (*i + 1 >= argc) {
+            fprintf(stderr, "tripwatt %s: %s needs a value\n", argv[0], s);
+            return -1;
+        }
+        *(const char **)((char *)args + opts[k].off) = argv[++*i];
+        return 1;
+    }
+    return 0;
+}
+
+/* The daemon's URL: given (--server), else $TRIPWATT_SERVER, else the
+ * default; an empty one counts as none. Borrowed. */
+static const char *client_server(const char *given)
+{
+    if (!given)
+        given = getenv("TRIPWATT_SERVER");
+    if (!given || !*given)
+        given = CLIENT_DEFAULT_SERVER;
+    return given;
+}
+
 /* Parsed options of one command: positional args and --name value pairs. */
 typedef struct client_args {
     const char *pos[4];
@@ -71,10 +110,7 @@ typedef struct client_args {
 /* Fill *a from argv[1..]; 0 on success, else prints why and returns -1. */
 static int client_parse(int argc, char **argv, client_args *a)
 {
-    static const struct {
-        const char *name;
-        size_t off;
-    } opts[] = {
+    static const client_opt opts[] = {
         {"--server", offsetof(client_args, server)},
         {"--vehicle", offsetof(client_args, vehicle)},
         {"--payload-kg", offsetof(client_args, payload_kg)},
@@ -89,7 +125,6 @@ static int client_parse(int argc, char **argv, client_args *a)
     memset(a, 0, sizeof *a);
     for (int i = 1; i < argc; i++) {
         const char *s = argv[i];
-        int matched = 0;
         if (strcmp(s, "--csv") == 0) {
             a->csv = 1;
             continue;
@@ -98,17 +133,10 @@ static int client_parse(int argc, char **argv, client_args *a)
             a->wait = 1;
             continue;
         }
-        for (size_t k = 0; k < sizeof opts / sizeof opts[0]; k++) {
-            if (strcmp(s, opts[k].name) != 0)
-                continue;
-            if (i + 1 >= argc) {
-                fprintf(stderr, "tripwatt %s: %s needs a value\n", argv[0], s);
-                return -1;
-            }
-            *(const char **)((char *)a + opts[k].off) = argv[++i];
-            matched = 1;
-        }
-        if (matched)
+        int taken = client_take_option(argc, argv, &i, opts, sizeof opts / sizeof opts[0], a);
+        if (taken < 0)
+            return -1;
+        if (taken)
             continue;
         if (s[0] == '-' && s[1] == '-') {
             fprintf(stderr, "tripwatt %s: unknown option %s\n", argv[0], s);
@@ -120,10 +148,7 @@ static int client_parse(int argc, char **argv, client_args *a)
         }
         a->pos[a->npos++] = s;
     }
-    if (!a->server)
-        a->server = getenv("TRIPWATT_SERVER");
-    if (!a->server || !*a->server)
-        a->server = CLIENT_DEFAULT_SERVER;
+    a->server = client_server(a->server);
     return 0;
 }
 
@@ -371,10 +396,7 @@ typedef struct client_an_args {
 
 static int client_an_parse(int argc, char **argv, client_an_args *a)
 {
-    static const struct {
-        const char *name;
-        size_t off;
-    } opts[] = {
+    static const client_opt opts[] = {
         {"--server", offsetof(client_an_args, server)},
         {"--params", offsetof(client_an_args, params)},
         {"--delta", offsetof(client_an_args, delta)},
@@ -391,7 +413,6 @@ static int client_an_parse(int argc, char **argv, client_an_args *a)
     memset(a, 0, sizeof *a);
     for (int i = 1; i < argc; i++) {
         const char *s = argv[i];
-        int matched = 0;
         if (strcmp(s, "--json") == 0 || strcmp(s, "--csv") == 0 || strcmp(s, "--wait") == 0 ||
             strcmp(s, "--no-wait") == 0 || strcmp(s, "--apply") == 0) {
             a->json |= strcmp(s, "--json") == 0;
@@ -408,17 +429,10 @@ static int client_an_parse(int argc, char **argv, client_an_args *a)
             in_holdout = 0;
             continue;
         }
-        for (size_t k = 0; k < sizeof opts / sizeof opts[0]; k++) {
-            if (strcmp(s, opts[k].name) != 0)
-                continue;
-            if (i + 1 >= argc) {
-                fprintf(stderr, "tripwatt %s: %s needs a value\n", argv[0], s);
-                return -1;
-            }
-            *(const char **)((char *)a + opts[k].off) = argv[++i];
-            matched = 1;
-        }
-        if (matched)
+        int taken = client_take_option(argc, argv, &i, opts, sizeof opts / sizeof opts[0], a);
+        if (taken < 0)
+            return -1;
+        if (taken)
             continue;
         if (s[0] == '-') {
             fprintf(stderr, "tripwatt %s: unknown option %s\n", argv[0], s);
@@ -437,10 +451,7 @@ static int client_an_parse(int argc, char **argv, client_an_args *a)
         else
             a->pos[a->npos++] = s;
     }
-    if (!a->server)
-        a->server = getenv("TRIPWATT_SERVER");
-    if (!a->server || !*a->server)
-        a->server = CLIENT_DEFAULT_SERVER;
+    a->server = client_server(a->server);
     return 0;
 }
 
