@@ -352,7 +352,11 @@ long tw_http(const char *method, const char *url, const char *ctype, const void 
         curl_easy_setopt(c, CURLOPT_NOBODY, 1L);
     }
     curl_easy_setopt(c, CURLOPT_HTTPHEADER, h);
-    if (curl_easy_perform(c) == CURLE_OK) {
+    /* A server may answer (413 from the Content-Length header) and close
+     * while the body is still being sent: the send then fails, but the
+     * response was received, so its status is taken either way. */
+    CURLcode rc = curl_easy_perform(c);
+    if (rc == CURLE_OK || rc == CURLE_SEND_ERROR || rc == CURLE_RECV_ERROR) {
         char *ct = NULL;
         curl_easy_getinfo(c, CURLINFO_RESPONSE_CODE, &r->status);
         if (curl_easy_getinfo(c, CURLINFO_CONTENT_TYPE, &ct) == CURLE_OK && ct)
