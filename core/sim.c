@@ -67,8 +67,22 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
      * mechanics first, then efficiencies and power flow. Splitting the long
      * per-sample dependency chain lets the CPU overlap independent samples. */
     double b_tau[SIM_BLOCK], b_rpm[SIM_BLOCK], b_omega[SIM_BLOCK];
+    double sink[SIM_BLOCK]; /* outputs nobody asked for are written here */
     for (size_t base = 0; base < in->n; base += SIM_BLOCK) {
         const size_t len = in->n - base < SIM_BLOCK ? in->n - base : SIM_BLOCK;
+        /* where each output of this block goes: the caller's array, or the
+         * scratch sink when the caller did not ask for it (no branch per
+         * sample) */
+#define SIM_DST_(field) (out->field ? out->field + base : sink)
+        double *const o_acc = SIM_DST_(accel_mps2), *const o_fs = SIM_DST_(f_slope_n);
+        double *const o_fa = SIM_DST_(f_aero_n), *const o_fr = SIM_DST_(f_roll_n);
+        double *const o_fc = SIM_DST_(f_acc_n), *const o_ft = SIM_DST_(f_total_n);
+        double *const o_tw = SIM_DST_(wheel_torque_nm), *const o_rpm = SIM_DST_(motor_rpm);
+        double *const o_tm = SIM_DST_(motor_torque_nm), *const o_lim = SIM_DST_(regen_limit_nm);
+        double *const o_brk = SIM_DST_(brake_power_w), *const o_em = SIM_DST_(eta_motor);
+        double *const o_ei = SIM_DST_(eta_inverter), *const o_pm = SIM_DST_(p_motor_w);
+        double *const o_pml = SIM_DST_(p_motor_loss_w), *const o_pil = SIM_DST_(p_inv_loss_w);
+#undef SIM_DST_
 
         /* pass 1: forces (3.1-3.2), torque and speed (3.3-3.4), drivetrain
          * drag, regeneration limit (3.5) */
@@ -106,17 +120,17 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
             b_tau[k] = tau_m;
             b_rpm[k] = rpm;
             b_omega[k] = omega;
-            if (out->accel_mps2) out->accel_mps2[n] = a;
-            if (out->f_slope_n) out->f_slope_n[n] = f_slope;
-            if (out->f_aero_n) out->f_aero_n[n] = f_aero;
-            if (out->f_roll_n) out->f_roll_n[n] = f_roll;
-            if (out->f_acc_n) out->f_acc_n[n] = f_acc;
-            if (out->f_total_n) out->f_total_n[n] = f;
-            if (out->wheel_torque_nm) out->wheel_torque_nm[n] = tau_w;
-            if (out->motor_rpm) out->motor_rpm[n] = rpm;
-            if (out->motor_torque_nm) out->motor_torque_nm[n] = tau_m;
-            if (out->regen_limit_nm) out->regen_limit_nm[n] = tau_lim;
-            if (out->brake_power_w) out->brake_power_w[n] = (tau_m - tau_req) * omega / eta_c;
+            o_acc[k] = a;
+            o_fs[k] = f_slope;
+            o_fa[k] = f_aero;
+            o_fr[k] = f_roll;
+            o_fc[k] = f_acc;
+            o_ft[k] = f;
+            o_tw[k] = tau_w;
+            o_rpm[k] = rpm;
+            o_tm[k] = tau_m;
+            o_lim[k] = tau_lim;
+            o_brk[k] = (tau_m - tau_req) * omega / eta_c;
         }
 
         /* pass 2: efficiencies (3.7), power flow (3.8), battery effects (6) */
@@ -139,11 +153,9 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
                 eta_m = clamp_eta(s_m * e_m);
                 eta_i = clamp_eta(s_inv * e_i);
             }
-            /* one division for both reciprocals: 1/eta_m = eta_i / (eta_m eta_i) */
-            const double r_mi = 1.0 / (eta_m * eta_i);
-            const double p_m_loss = (1.0 - eta_m) * fabs(p_m) * (eta_i * r_mi);
+            const double p_m_loss = (1.0 - eta_m) * fabs(p_m) / eta_m;
             const double p_inv_out = p_m + p_m_loss;
-            const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) * (eta_m * r_mi);
+            const double p_inv_loss = (1.0 - eta_i) * fabs(p_inv_out) / eta_i;
             double p_bat = p_inv_out + p_inv_loss + p_aux;
             if (r_dc != 0.0) {
                 const double vb = volt && volt[n] > 0.0 ? volt[n] : v_nom;
@@ -153,11 +165,11 @@ tw_status sim_run(const vehicle *veh, const sim_input *in, const sim_output *out
             if (p_aux_delta != 0.0)
                 p_bat += p_aux_delta;
             out->p_bat_w[n] = p_bat;
-            if (out->eta_motor) out->eta_motor[n] = eta_m;
-            if (out->eta_inverter) out->eta_inverter[n] = eta_i;
-            if (out->p_motor_w) out->p_motor_w[n] = p_m;
-            if (out->p_motor_loss_w) out->p_motor_loss_w[n] = p_m_loss;
-            if (out->p_inv_loss_w) out->p_inv_loss_w[n] = p_inv_loss;
+            o_em[k] = eta_m;
+            o_ei[k] = eta_i;
+            o_pm[k] = p_m;
+            o_pml[k] = p_m_loss;
+            o_pil[k] = p_inv_loss;
         }
     }
     return TW_OK;
