@@ -87,6 +87,7 @@ tw_status effmap_compare(const effmap *a, const effmap *b, effmap_diff *diff, tw
 typedef struct effmap_pos {
     int i, j;      /* torque and speed cell indices */
     double ft, fs; /* fractions in [0, 1] */
+    int outside;   /* 1: the query was outside the grid (or NaN) */
 } effmap_pos;
 
 /* 1 if a and b have identical axes (one effmap_locate serves both). */
@@ -114,25 +115,34 @@ static inline void effmap_locate(const effmap *m, double torque_nm, double speed
 {
     const effmap_axis *ta = &m->torque, *sa = &m->speed;
     double t = torque_nm, s = speed_rpm;
-    if (!(t >= ta->v[0]))
+    int outside = 0;
+    if (!(t >= ta->v[0])) {
         t = ta->v[0];
-    else if (t > ta->v[ta->n - 1])
+        outside = 1;
+    } else if (t > ta->v[ta->n - 1]) {
         t = ta->v[ta->n - 1];
-    if (!(s >= sa->v[0]))
+        outside = 1;
+    }
+    if (!(s >= sa->v[0])) {
         s = sa->v[0];
-    else if (s > sa->v[sa->n - 1])
+        outside = 1;
+    } else if (s > sa->v[sa->n - 1]) {
         s = sa->v[sa->n - 1];
+        outside = 1;
+    }
+    p->outside = outside;
     p->i = effmap__locate_axis(ta, t, &p->ft);
     p->j = effmap__locate_axis(sa, s, &p->fs);
 }
 
-/* Value at a located position: bilinear when the cell's four corners are
- * defined, else the nearest defined grid point of the nearest corner. */
+/* Value at a located position: bilinear inside a cell whose four corners are
+ * defined; else (a hole, or a query outside the grid) the nearest defined
+ * grid point of the grid point nearest the (clamped) query. */
 static inline double effmap_value_at(const effmap *m, const effmap_pos *p)
 {
     const double *e = &m->eff[p->i * EFFMAP_MAX_AXIS + p->j];
     double e00 = e[0], e01 = e[1], e10 = e[EFFMAP_MAX_AXIS], e11 = e[EFFMAP_MAX_AXIS + 1];
-    if (e00 == e00 && e01 == e01 && e10 == e10 && e11 == e11) { /* all defined */
+    if (!p->outside && e00 == e00 && e01 == e01 && e10 == e10 && e11 == e11) {
         double lo = e00 + (e01 - e00) * p->fs;
         double hi = e10 + (e11 - e10) * p->fs;
         return lo + (hi - lo) * p->ft;

@@ -4,7 +4,7 @@
  *
  * The maps are small hand-made grids whose lookups are worked out by hand in
  * the comments (bilinear weights, nearest defined grid point in index units,
- * border clamping). The default maps are checked against the ranges model.md
+ * the nearest grid point outside). The default maps are checked against the ranges model.md
  * section 5 states.
  */
 #include <check.h>
@@ -86,19 +86,21 @@ START_TEST(test_lookup_bilinear)
 END_TEST
 
 /*
- * Outside the grid: clamp to the border, then bilinear along it.
- *   (-5 Nm, 150 rpm) -> (0, 150): 0.60 + 0.5 (0.70 - 0.60) = 0.65
- *   (99 Nm, 50 rpm)  -> (20, 50): 0.70 + 0.5 (0.85 - 0.70) = 0.775
- *   (5 Nm, -40 rpm)  -> (5, 0):   0.50 + 0.5 (0.80 - 0.50) = 0.65
+ * Outside the grid: the nearest defined grid point (model.md section 5),
+ * taken as the grid point nearest the query clamped into the grid (a
+ * fraction of 0.5 rounds up):
+ *   (-5 Nm, 150 rpm) -> (0, 150) -> grid point (0 Nm, 200 rpm) = 0.70
+ *   (99 Nm, 50 rpm)  -> (20, 50) -> grid point (20 Nm, 100 rpm) = 0.85
+ *   (5 Nm, -40 rpm)  -> (5, 0)   -> grid point (10 Nm, 0 rpm)   = 0.80
  *   (1e9, 1e9)       -> (20, 200) = 0.90;  (-1, -1) -> (0, 0) = 0.50
  *   NaN inputs       -> the lower border (documented in effmap.h)
  */
 START_TEST(test_lookup_outside)
 {
     init3(&map_a, E3);
-    NEAR(effmap_lookup(&map_a, -5.0, 150.0), 0.65, 1e-12);
-    NEAR(effmap_lookup(&map_a, 99.0, 50.0), 0.775, 1e-12);
-    NEAR(effmap_lookup(&map_a, 5.0, -40.0), 0.65, 1e-12);
+    NEAR(effmap_lookup(&map_a, -5.0, 150.0), 0.70, EXACT_TOL);
+    NEAR(effmap_lookup(&map_a, 99.0, 50.0), 0.85, EXACT_TOL);
+    NEAR(effmap_lookup(&map_a, 5.0, -40.0), 0.80, EXACT_TOL);
     NEAR(effmap_lookup(&map_a, 1e9, 1e9), 0.90, EXACT_TOL);
     NEAR(effmap_lookup(&map_a, -1.0, -1.0), 0.50, EXACT_TOL);
     NEAR(effmap_lookup(&map_a, NAN, NAN), 0.50, EXACT_TOL);
