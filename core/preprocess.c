@@ -111,7 +111,7 @@ size_t preprocess_gaussian_kernel(double sigma, double *w, size_t cap)
     return len;
 }
 
-#define KERNEL_MAX 1201 /* sigma up to 200 samples */
+#define KERNEL_MAX 1201 /* sigma up to PREPROCESS_SIGMA_MAX_S = 200 samples */
 
 void preprocess_smooth(const double *x, size_t n, double sigma, double *y)
 {
@@ -365,33 +365,43 @@ tw_status preprocess_run(const trip_raw *raw, const vehicle *veh,
         }
     }
 
-    /* 3. the 1 Hz grid, without the seconds inside long gaps */
-    size_t K_all = (size_t)floor(span + 1e-9) + 1;
-    grid = malloc(K_all * sizeof *grid);
-    if (!grid) {
-        st = TW_ENOMEM;
-        goto out_free;
-    }
-    st = channels_reserve(out, K_all);
-    if (st)
-        goto out_free;
-    size_t K = 0, gi = 0;
-    int in_gap_before = 0;
-    for (size_t k = 0; k < K_all; k++) {
-        double g = t0 + (double)k;
-        while (gi + 1 < n && ts[gi + 1] <= g)
-            gi++;
-        int dropped = gi + 1 < n && ts[gi] < g && g < ts[gi + 1] &&
-                      ts[gi + 1] - ts[gi] > ps->max_gap_s;
-        if (dropped) {
-            in_gap_before = 1;
-            continue;
+    /* 3. the 1 Hz grid, without the seconds inside long gaps: a first pass
+     * counts the kept seconds (memory follows them, not the time span), the
+     * second fills the grid */
+    const size_t K_all = (size_t)floor(span + 1e-9) + 1;
+    size_t K = 0;
+    for (int fill = 0; fill < 2; fill++) {
+        if (fill) {
+            grid = malloc((K ? K : 1) * sizeof *grid);
+            if (!grid) {
+                st = TW_ENOMEM;
+                goto out_free;
+            }
+            st = channels_reserve(out, K ? K : 1);
+            if (st)
+                goto out_free;
         }
-        out->seg_start[K] = K == 0 || in_gap_before;
-        in_gap_before = 0;
-        grid[K] = g;
-        out->time_s[K] = (double)k;
-        K++;
+        size_t kept = 0, gi = 0;
+        int in_gap_before = 0;
+        for (size_t k = 0; k < K_all; k++) {
+            double g = t0 + (double)k;
+            while (gi + 1 < n && ts[gi + 1] <= g)
+                gi++;
+            int dropped = gi + 1 < n && ts[gi] < g && g < ts[gi + 1] &&
+                          ts[gi + 1] - ts[gi] > ps->max_gap_s;
+            if (dropped) {
+                in_gap_before = 1;
+                continue;
+            }
+            if (fill) {
+                out->seg_start[kept] = kept == 0 || in_gap_before;
+                grid[kept] = g;
+                out->time_s[kept] = (double)k;
+            }
+            in_gap_before = 0;
+            kept++;
+        }
+        K = kept;
     }
     out->n = K;
     out->dt_s = 1.0;
@@ -406,12 +416,17 @@ tw_status preprocess_run(const trip_raw *raw, const vehicle *veh,
         goto out_free;
     }
 
-    /* per-second distance (raw), from GPS */
+    /* per-second distance (raw), from GPS; no sample with both coordinates
+     * means no GPS after all */
     if (has_gps) {
-        if (resample(ts, cum, n, grid, K, 0, scratch) < 0) {
+        int got = resample(ts, cum, n, grid, K, 0, scratch);
+        if (got < 0) {
             st = TW_ENOMEM;
             goto out_free;
         }
+        has_gps = got > 0;
+    }
+    if (has_gps) {
         for (size_t k = 0; k < K; k++)
             out->dist_m[k] = out->seg_start[k] ? 0.0 : scratch[k] - scratch[k - 1];
     }
