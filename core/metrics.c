@@ -47,7 +47,9 @@ double metrics_betainc(double a, double b, double x)
         return NAN;
     if (x == 0.0 || x == 1.0)
         return x;
-    double ln_front = lgamma(a + b) - lgamma(a) - lgamma(b) + a * log(x) + b * log1p(-x);
+    int sg; /* lgamma_r: lgamma writes the global signgam (not thread-safe) */
+    double ln_front = lgamma_r(a + b, &sg) - lgamma_r(a, &sg) - lgamma_r(b, &sg) + a * log(x) +
+                      b * log1p(-x);
     if (x < (a + 1.0) / (a + b + 2.0))
         return exp(ln_front) * betacf(a, b, x) / a;
     return 1.0 - exp(ln_front) * betacf(b, a, 1.0 - x) / b;

@@ -241,6 +241,14 @@ tw_status vehicle_validate(const vehicle *v, tw_error *err)
                             #key, v->preprocess.key);
     PREPROCESS_KEYS(PP_CHECK_)
 #undef PP_CHECK_
+    if (v->preprocess.speed_sigma_s > PREPROCESS_SIGMA_MAX_S ||
+        v->preprocess.distance_sigma_s > PREPROCESS_SIGMA_MAX_S ||
+        v->preprocess.elevation_sigma_s > PREPROCESS_SIGMA_MAX_S)
+        return tw_error_set(err, TW_ERANGE, 0, "preprocess",
+                            "smoothing sigmas must be at most %g s", PREPROCESS_SIGMA_MAX_S);
+    if (!(v->curb_mass_kg + v->payload_kg + v->effects.payload_delta_kg > 0.0))
+        return tw_error_set(err, TW_ERANGE, 0, "payload_delta_kg",
+                            "curb mass + payload + payload_delta_kg must be > 0 kg");
     if (v->preprocess.max_gap_s < 1.0)
         return tw_error_set(err, TW_ERANGE, 0, "max_gap_s", "preprocess.max_gap_s must be >= 1 s");
     if (v->id[0] == '\0')
@@ -313,6 +321,23 @@ static tw_status json_number_array(const cJSON *a, double *dst, int max, int *n,
     return TW_OK;
 }
 
+/* A profile's map object holds exactly torque_nm, speed_rpm, efficiency (a
+ * typo must not pass silently; an estimated map's extra keys such as
+ * "samples" are accepted where the estimate is read, not in a profile). */
+static tw_status profile_map_keys(const cJSON *obj, const char *what, tw_error *err)
+{
+    const cJSON *key;
+    cJSON_ArrayForEach(key, obj)
+    {
+        if (strcmp(key->string, "torque_nm") != 0 && strcmp(key->string, "speed_rpm") != 0 &&
+            strcmp(key->string, "efficiency") != 0)
+            return tw_error_set(err, TW_EINVAL, 0, key->string,
+                                "unknown key '%s' in %s (torque_nm, speed_rpm, efficiency)",
+                                key->string, what);
+    }
+    return TW_OK;
+}
+
 tw_status effmap_from_json(effmap *m, const cJSON *obj, const char *what, tw_error *err)
 {
     double t[EFFMAP_MAX_AXIS], s[EFFMAP_MAX_AXIS];
@@ -321,6 +346,7 @@ tw_status effmap_from_json(effmap *m, const cJSON *obj, const char *what, tw_err
     if (!cJSON_IsObject(obj))
         return tw_error_set(err, TW_EINVAL, 0, what,
                             "%s must be an object {torque_nm, speed_rpm, efficiency}", what);
+
     tw_status st = json_number_array(cJSON_GetObjectItemCaseSensitive(obj, "torque_nm"), t,
                                      EFFMAP_MAX_AXIS, &nt, what, "torque_nm", err);
     if (st)
@@ -453,13 +479,15 @@ tw_status vehicle_from_json(vehicle *v, const cJSON *obj, tw_error *err)
                 st = tw_error_set(err, TW_EINVAL, 0, key, "version must be a whole number >= 0");
             if (!st)
                 v->version = (int)ver;
-        } else if (strcmp(key, "motor_map") == 0)
-            st = effmap_from_json(&v->motor_map_raw, it, "motor_map", err);
-        else if (strcmp(key, "inverter_map") == 0)
-            st = effmap_from_json(&v->inverter_map_raw, it, "inverter_map", err);
-        else if (strcmp(key, "drive_map") == 0) {
+        } else if (strcmp(key, "motor_map") == 0) {
+            if (!(st = profile_map_keys(it, key, err)))
+                st = effmap_from_json(&v->motor_map_raw, it, "motor_map", err);
+        } else if (strcmp(key, "inverter_map") == 0) {
+            if (!(st = profile_map_keys(it, key, err)))
+                st = effmap_from_json(&v->inverter_map_raw, it, "inverter_map", err);
+        } else if (strcmp(key, "drive_map") == 0) {
             v->has_drive_map = !cJSON_IsNull(it);
-            if (v->has_drive_map)
+            if (v->has_drive_map && !(st = profile_map_keys(it, key, err)))
                 st = effmap_from_json(&v->drive_map, it, "drive_map", err);
         }
         else if (strcmp(key, "effects") == 0)
@@ -521,14 +549,17 @@ tw_status vehicle_to_json(const vehicle *v, cJSON **out)
             goto fail_delete;
     if (effmap_to_json(&v->motor_map_raw, &map))
         goto fail_delete;
-    cJSON_AddItemToObject(o, "motor_map", map);
+    if (!cJSON_AddItemToObject(o, "motor_map", map))
+        goto fail_delete_map;
     if (effmap_to_json(&v->inverter_map_raw, &map))
         goto fail_delete;
-    cJSON_AddItemToObject(o, "inverter_map", map);
+    if (!cJSON_AddItemToObject(o, "inverter_map", map))
+        goto fail_delete_map;
     if (v->has_drive_map) {
         if (effmap_to_json(&v->drive_map, &map))
             goto fail_delete;
-        cJSON_AddItemToObject(o, "drive_map", map);
+        if (!cJSON_AddItemToObject(o, "drive_map", map))
+            goto fail_delete_map;
     }
     cJSON *eff = cJSON_AddObjectToObject(o, "effects");
     if (!eff)
@@ -551,6 +582,8 @@ tw_status vehicle_to_json(const vehicle *v, cJSON **out)
         goto fail_delete;
     *out = o;
     return TW_OK;
+fail_delete_map:
+    cJSON_Delete(map);
 fail_delete:
     cJSON_Delete(o);
     return TW_ENOMEM;

@@ -17,6 +17,7 @@
 #define VEHICLE_ID_MAX 64
 #define VEHICLE_NAME_MAX 128
 #define GRAVITY_MPS2 9.81 /* model.md section 1 */
+#define PREPROCESS_SIGMA_MAX_S 200.0 /* s, largest smoothing sigma accepted */
 
 typedef enum sim_discretization {
     SIM_BACKWARD = 0, /* v[n] in every term (paper 000 as written; default) */
