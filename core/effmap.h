@@ -114,23 +114,12 @@ static inline void effmap_locate(const effmap *m, double torque_nm, double speed
                                  effmap_pos *p)
 {
     const effmap_axis *ta = &m->torque, *sa = &m->speed;
-    double t = torque_nm, s = speed_rpm;
-    int outside = 0;
-    if (!(t >= ta->v[0])) {
-        t = ta->v[0];
-        outside = 1;
-    } else if (t > ta->v[ta->n - 1]) {
-        t = ta->v[ta->n - 1];
-        outside = 1;
-    }
-    if (!(s >= sa->v[0])) {
-        s = sa->v[0];
-        outside = 1;
-    } else if (s > sa->v[sa->n - 1]) {
-        s = sa->v[sa->n - 1];
-        outside = 1;
-    }
-    p->outside = outside;
+    /* clamp without branches (NaN goes to the lower border) */
+    double t = torque_nm >= ta->v[0] ? torque_nm : ta->v[0];
+    t = t > ta->v[ta->n - 1] ? ta->v[ta->n - 1] : t;
+    double s = speed_rpm >= sa->v[0] ? speed_rpm : sa->v[0];
+    s = s > sa->v[sa->n - 1] ? sa->v[sa->n - 1] : s;
+    p->outside = (t != torque_nm) | (s != speed_rpm); /* NaN compares unequal */
     p->i = effmap__locate_axis(ta, t, &p->ft);
     p->j = effmap__locate_axis(sa, s, &p->fs);
 }
