@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "analysis.h"
 #include "client.h"
@@ -677,14 +678,30 @@ static int cmd_vehicle(int argc, char **argv)
     return rc;
 }
 
-/* 1 when the arguments ask for the daemon (--server URL): the client
- * commands then handle analyses that also exist offline. */
-static int client_wants(int argc, char **argv)
+/* 1 when the arguments ask for the daemon: --server URL, or TRIPWATT_SERVER
+ * set and no argument naming a readable file (trip ids, not trip files).
+ * The client commands then handle analyses that also exist offline. */
+/* 1 when --server appears (sweep needs no files, so only the flag decides). */
+static int has_server_flag(int argc, char **argv)
 {
     for (int i = 1; i < argc; i++)
         if (strcmp(argv[i], "--server") == 0)
             return 1;
     return 0;
+}
+
+static int client_wants(int argc, char **argv)
+{
+    int names_a_file = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--server") == 0)
+            return 1;
+        if (argv[i][0] != '-' && access(argv[i], R_OK) == 0)
+            names_a_file = 1;
+    }
+    /* TRIPWATT_SERVER set and no argument is a file: trip ids on the daemon */
+    const char *env = getenv("TRIPWATT_SERVER");
+    return env && *env && !names_a_file;
 }
 
 int main(int argc, char **argv)
@@ -697,7 +714,7 @@ int main(int argc, char **argv)
     const char *cmd = argv[1];
     if (strcmp(cmd, "simulate") == 0)
         return cmd_simulate(argc - 1, argv + 1);
-    if (strcmp(cmd, "sweep") == 0 && !client_wants(argc - 1, argv + 1))
+    if (strcmp(cmd, "sweep") == 0 && !has_server_flag(argc - 1, argv + 1))
         return cmd_sweep(argc - 1, argv + 1);
     if (strcmp(cmd, "synth") == 0)
         return cmd_synth(argc - 1, argv + 1);
