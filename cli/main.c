@@ -696,7 +696,7 @@ static int client_wants(int argc, char **argv)
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--server") == 0)
             return 1;
-        if (argv[i][0] != '-' && access(argv[i], R_OK) == 0)
+        if (strcmp(argv[i], "-") == 0 || (argv[i][0] != '-' && access(argv[i], R_OK) == 0))
             names_a_file = 1;
     }
     /* TRIPWATT_SERVER set and no argument is a file: trip ids on the daemon */
