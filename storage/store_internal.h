@@ -187,4 +187,8 @@ tw_status store_exec_stmt(store *s, sqlite3_stmt *st, const char *what, tw_error
 tw_status store_exec_bound(store *s, sqlite3_stmt *st, int bind_rc, const char *bind_what,
                            const char *what, tw_error *err);
 
+/* Set trip trip_id's status ("queued", "processing", ...; static text). Runs
+ * inside the caller's transaction. */
+tw_status store_trip_set_status(store *s, int64_t trip_id, const char *status, tw_error *err);
+
 #endif /* TW_STORE_INTERNAL_H */

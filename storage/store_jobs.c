@@ -75,16 +75,9 @@ tw_status store_job_enqueue(store *s, const char *kind, int64_t trip_id, const c
 static tw_status store_job_trip_status(store *s, int64_t trip_id, const char *status,
                                        tw_error *err)
 {
-    sqlite3_stmt *st = NULL;
-    if (trip_id <= 0)
+    if (trip_id <= 0) /* a job without a trip */
         return TW_OK;
-    tw_status ret = store_stmt(s, STORE_SQL_TRIP_SET_STATUS, &st, err);
-    if (ret != TW_OK)
-        return ret;
-    int rc = sqlite3_bind_int64(st, 1, trip_id);
-    if (rc == SQLITE_OK)
-        rc = sqlite3_bind_text(st, 2, status, -1, SQLITE_STATIC);
-    return store_exec_bound(s, st, rc, "bind trip status", "set trip status", err);
+    return store_trip_set_status(s, trip_id, status, err);
 }
 
 tw_status store_job_claim(store *s, double now_s, store_job *out, int *claimed, tw_error *err)

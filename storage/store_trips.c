@@ -313,10 +313,21 @@ out_rollback:
     return ret;
 }
 
+tw_status store_trip_set_status(store *s, int64_t trip_id, const char *status, tw_error *err)
+{
+    sqlite3_stmt *st = NULL;
+    tw_status ret = store_stmt(s, STORE_SQL_TRIP_SET_STATUS, &st, err);
+    if (ret != TW_OK)
+        return ret;
+    int rc = sqlite3_bind_int64(st, 1, trip_id);
+    if (rc == SQLITE_OK)
+        rc = sqlite3_bind_text(st, 2, status, -1, SQLITE_STATIC);
+    return store_exec_bound(s, st, rc, "bind trip status", "set trip status", err);
+}
+
 tw_status store_trip_resimulate(store *s, int64_t id, double now_s, int64_t *job_id,
                                 tw_error *err)
 {
-    sqlite3_stmt *st = NULL;
     tw_status ret = store_begin(s, err);
     if (ret != TW_OK)
         return ret;
@@ -324,12 +335,7 @@ tw_status store_trip_resimulate(store *s, int64_t id, double now_s, int64_t *job
         goto out_rollback;
     if ((ret = store_trip_job(s, id, now_s, job_id, err)) != TW_OK)
         goto out_rollback;
-    if ((ret = store_stmt(s, STORE_SQL_TRIP_SET_STATUS, &st, err)) != TW_OK)
-        goto out_rollback;
-    int rc = sqlite3_bind_int64(st, 1, id);
-    if (rc == SQLITE_OK)
-        rc = sqlite3_bind_text(st, 2, "queued", -1, SQLITE_STATIC);
-    if ((ret = store_exec_bound(s, st, rc, "bind trip", "mark trip queued", err)) != TW_OK)
+    if ((ret = store_trip_set_status(s, id, "queued", err)) != TW_OK)
         goto out_rollback;
     if ((ret = store_commit(s, err)) != TW_OK)
         goto out_rollback;
