@@ -954,9 +954,7 @@ static tw_status metrics_block(doctor_ctx *c, dview *views, size_t nv, const dou
     return TW_OK;
 }
 
-static const char *unit_of(const vehicle_effect_info *e) { return e->unit; }
-
-static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *other, const dresult *r,
+static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dresult *r,
                               const double *theta0, cJSON *report, tw_error *err)
 {
     tw_status st;
@@ -1032,7 +1030,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
                             "; with the %s pre-processing: %.4g %s (t = %.1f)%s",
                             c->opt->preprocess == DOCTOR_PP_DIAGNOSTIC ? "profile's" : "diagnostic",
-                            d->other_value, unit_of(e), d->other_t,
+                            d->other_value, e->unit, d->other_t,
                             same && fabs(d->other_t) >= c->opt->t_min / 2.0
                                 ? ": the evidence survives"
                                 : ": the evidence does NOT survive a change of pre-processing");
@@ -1049,7 +1047,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
         if (c->opt->preprocess == DOCTOR_PP_DIAGNOSTIC && len > 0 && (size_t)len < sizeof evidence)
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
                             "; with slope smoothing %g s instead of %g s: %.4g %s (t = %.1f)%s",
-                            c->alt_sigma, c->slope_sigma, d->alt_value, unit_of(e), d->alt_t,
+                            c->alt_sigma, c->slope_sigma, d->alt_value, e->unit, d->alt_t,
                             d->fragile ? ": FRAGILE, the evidence depends on how the slope is "
                                          "estimated; not named"
                                        : ": stable");
@@ -1166,7 +1164,6 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, dview *oth
         goto out_free;
     }
     st = residual_bins(c, views, nv, theta_named, where_after, bins_after, err);
-    (void)other;
 out_free:
     free(s);
     return st;
@@ -1575,8 +1572,8 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         for (int i = 0; i < named->n_steps; i++)
             named->theta[named->steps[i].effect] = named->steps[i].value;
         if (named->n_steps > 0) {
-            double v[KMAX], t[KMAX], sd[KMAX];
-            st = values_on(&c, sel, n, named, named->theta, v, t, sd, err);
+            double t[KMAX];
+            st = values_on(&c, sel, n, named, named->theta, NULL, t, NULL, err);
             if (st)
                 goto out_free;
             for (int i = 0; i < named->n_steps; i++) {
@@ -1584,14 +1581,10 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
                 d->t_alone = t[i];
                 d->weak_alone = !(fabs(t[i]) >= opt.t_min);
             }
-            (void)v;
-            (void)sd;
-            /* and applying them (joint values, the others at baseline) must
-             * shrink the gap on the fitting and the held-out trips */
-            double th[NE_MAX];
-            memcpy(th, theta0, ne * sizeof *th);
-            for (int i = 0; i < named->n_steps; i++)
-                th[named->steps[i].effect] = named->steps[i].value;
+            /* and applying them (joint values, the others at baseline:
+             * named->theta) must shrink the gap on the fitting and the
+             * held-out trips */
+            const double *th = named->theta;
             summary f0, f1, h0, h1;
             st = summarise(&c, sel, n, theta0, 0, &f0, err);
             if (!st)
@@ -1612,7 +1605,7 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         st = TW_ENOMEM;
         goto out_free;
     }
-    st = build_report(&c, sel, n, oth, res, theta0, report, err);
+    st = build_report(&c, sel, n, res, theta0, report, err);
     if (st)
         goto out_free;
     cJSON *info = cJSON_AddObjectToObject(report, "method");
