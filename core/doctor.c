@@ -349,6 +349,17 @@ static void evaluate(const doctor_ctx *c, const allstats *s, const int *idx, int
     e->cv_err_pct = (e_sim - e_meas) / e_meas * 100.0;
 }
 
+/* compute_state at theta, then the sufficient statistics of that state
+ * into *s (OUT). */
+static tw_status state_stats(doctor_ctx *c, dview *views, size_t nv, const double *theta,
+                             unsigned mask, allstats *s, tw_error *err)
+{
+    tw_status st = compute_state(c, views, nv, theta, mask, err);
+    if (st == TW_OK)
+        stats_build(c, views, nv, s);
+    return st;
+}
+
 /* Lag-1 autocorrelation of the residuals of the model over fitting views,
  * and the effective sample size n (1 - rho) / (1 + rho). */
 static double n_effective(const doctor_ctx *c, const dview *views, size_t nv, const int *idx,
@@ -551,10 +562,8 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
         res->theta[j] = *(const double *)((const char *)&c->veh->effects + c->fx[j].offset);
 
     while (k < c->opt->max_effects && k < KMAX - 2) {
-        st = compute_state(c, views, nv, res->theta, all_mask, err);
-        if (st)
+        if ((st = state_stats(c, views, nv, res->theta, all_mask, s, err)))
             goto out_free;
-        stats_build(c, views, nv, s);
         /* the current model: residual of the linearisation point itself */
         fit_eval cur;
         evaluate(c, s, set, 0, &cur);
@@ -697,10 +706,8 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
                 excluded |= 1u << step->alt[a];
         /* the joint nonlinear refit of everything selected so far */
         memcpy(res->theta, best_theta, c->ne * sizeof *best_theta);
-        st = compute_state(c, views, nv, res->theta, 0, err);
-        if (st)
+        if ((st = state_stats(c, views, nv, res->theta, 0, s, err)))
             goto out_free;
-        stats_build(c, views, nv, s);
         fit_eval after;
         evaluate(c, s, set, 0, &after);
         step->rmse_after = rmse(after.rss, after.n);
@@ -710,10 +717,8 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
     }
     /* values and intervals of the final set at its linearisation point */
     if (k > 0) {
-        st = compute_state(c, views, nv, res->theta, all_mask, err);
-        if (st)
+        if ((st = state_stats(c, views, nv, res->theta, all_mask, s, err)))
             goto out_free;
-        stats_build(c, views, nv, s);
         fit_eval fin;
         evaluate(c, s, set, k, &fin);
         double se[KMAX];
@@ -967,20 +972,16 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
 
     /* baseline at theta0 and final at r->theta (linear CV at each point) */
     fit_eval ev0, ev1;
-    st = compute_state(c, views, nv, theta0, 0, err);
-    if (st)
+    if ((st = state_stats(c, views, nv, theta0, 0, s, err)))
         goto out_free;
-    stats_build(c, views, nv, s);
     evaluate(c, s, set, 0, &ev0);
     if ((st = metrics_block(c, views, nv, theta0, &ev0, report, "baseline", err)))
         goto out_free;
     unsigned mask = 0;
     for (int i = 0; i < k; i++)
         mask |= 1u << set[i];
-    st = compute_state(c, views, nv, r->theta, mask, err);
-    if (st)
+    if ((st = state_stats(c, views, nv, r->theta, mask, s, err)))
         goto out_free;
-    stats_build(c, views, nv, s);
     evaluate(c, s, set, 0, &ev1);
     /* leave-one-out at the final point: refit the final set per fold */
     fit_eval evk;
@@ -1142,9 +1143,8 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
         /* some steps are not named: the cross-validated held-out figures
          * must be those of the named effects alone, as the fitting ones are
          * (ev1 holds the model with every step, ambiguous ones included) */
-        if ((st = compute_state(c, views, nv, theta_named, named_mask, err)))
+        if ((st = state_stats(c, views, nv, theta_named, named_mask, s, err)))
             goto out_free;
-        stats_build(c, views, nv, s);
         evaluate(c, s, named_set, 0, &evn);
         fit_eval evk_named;
         evaluate(c, s, named_set, kn, &evk_named);
@@ -1281,9 +1281,8 @@ static tw_status exchange_steps(doctor_ctx *c, dview *views, size_t nv, dresult 
         int set[KMAX], k = res->n_steps, changed = 0;
         for (int i = 0; i < k; i++)
             set[i] = res->steps[i].effect;
-        if ((st = compute_state(c, views, nv, res->theta, all_mask, err)))
+        if ((st = state_stats(c, views, nv, res->theta, all_mask, s, err)))
             goto out_free;
-        stats_build(c, views, nv, s);
         fit_eval cur;
         evaluate(c, s, set, k, &cur);
         if (!cur.ok)
@@ -1341,9 +1340,8 @@ static tw_status exchange_steps(doctor_ctx *c, dview *views, size_t nv, dresult 
                 }
                 /* the refit moved the views' state: rebuild before going on */
                 if (!changed) {
-                    if ((st = compute_state(c, views, nv, res->theta, all_mask, err)))
+                    if ((st = state_stats(c, views, nv, res->theta, all_mask, s, err)))
                         goto out_free;
-                    stats_build(c, views, nv, s);
                     stats_without(c, s, set[i], res->theta[set[i]] - theta0[set[i]], s2);
                 }
             }
