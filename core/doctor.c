@@ -32,7 +32,7 @@
 #define KMAX 10    /* columns of one fit */
 #define FOLD_MAX 64
 #define SINGLE_TRIP_BLOCKS 3
-#define SLOPE_SIGMAS {0.0, 2.0, 4.0, 7.0, 10.0, 15.0} /* s */
+#define SLOPE_SIGMAS_M {0.0, 25.0, 50.0, 75.0, 100.0} /* m of travel; 0 = raw grades */
 #define SCREEN_TOP 4
 #define N_VIEWS 3 /* candidates refitted nonlinearly per step */
 
@@ -87,8 +87,8 @@ typedef struct doctor_ctx {
     vehicle *work;           /* scratch vehicle for simulations */
     int has_explicit_holdout;
     int n_folds;             /* CV folds over fitting data */
-    double slope_sigma;      /* s, of the diagnostic view */
-    double alt_sigma;        /* s, of the robustness view */
+    double slope_sigma;      /* m, grade sigma of the diagnostic view */
+    double alt_sigma;        /* m, of the robustness view */
 } doctor_ctx;
 
 static double *theta_ptr(vehicle *v, const vehicle_effect_info *e)
@@ -1047,7 +1047,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
                             d->t_alone);
         if (c->opt->preprocess == DOCTOR_PP_DIAGNOSTIC && len > 0 && (size_t)len < sizeof evidence)
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
-                            "; with slope smoothing %g s instead of %g s: %.4g %s (t = %.1f)%s",
+                            "; with grade sigma %g m instead of %g m: %.4g %s (t = %.1f)%s",
                             c->alt_sigma, c->slope_sigma, d->alt_value, e->unit, d->alt_t,
                             d->fragile ? ": FRAGILE, the evidence depends on how the slope is "
                                          "estimated; not named"
@@ -1171,27 +1171,38 @@ out_free:
 
 /* ---- entry ------------------------------------------------------------- */
 
-/* The diagnostic view's slope smoothing: one sigma for distance and
- * elevation differences, the one among SLOPE_SIGMAS that leaves the smallest
- * baseline residual on the fitting trips (better grades, smaller residual:
- * small with exact GPS, larger with jitter). OUT *sigma. scratch is a
- * pipeline_result the caller owns (reused). */
+/* The diagnostic pre-processing of one trip into *diag (a copy of veh):
+ * speed smoothing off when speed comes from motor rpm; per-second distance
+ * unsmoothed; grade from the line of elevation against distance travelled
+ * with sigma slope_m metres (preprocess slope_sigma_m), or raw dh / dx
+ * when slope_m is 0. Time-domain grade smoothing is what biases payload
+ * (model.md section 4), and over distance a window covers the same stretch
+ * of road at any speed and averages altitude noise while standing. */
+static void diag_view(const vehicle *veh, const trip_raw *raw, double slope_m, vehicle *diag)
+{
+    *diag = *veh;
+    diag->preprocess.speed_sigma_s = raw->ch[TRIP_CH_RPM] ? 0.0 : veh->preprocess.speed_sigma_s;
+    diag->preprocess.distance_sigma_s = diag->preprocess.elevation_sigma_s = 0.0;
+    diag->preprocess.slope_sigma_m = slope_m;
+}
+
+/* The diagnostic view's grade sigma: the one among SLOPE_SIGMAS_M that
+ * leaves the smallest baseline residual on the fitting trips (better grades,
+ * smaller residual: 0 with exact GPS, larger with altitude noise). OUT
+ * *sigma_m. scratch is a pipeline_result the caller owns (reused). */
 static tw_status choose_slope_sigma(const vehicle *veh, const doctor_trip *trips, size_t n,
-                                    vehicle *diag, pipeline_result *scratch, double *sigma,
+                                    vehicle *diag, pipeline_result *scratch, double *sigma_m,
                                     tw_error *err)
 {
-    static const double sigmas[] = SLOPE_SIGMAS;
+    static const double sigmas[] = SLOPE_SIGMAS_M;
     double best = INFINITY;
-    *sigma = veh->preprocess.elevation_sigma_s;
+    *sigma_m = 0.0;
     for (size_t k = 0; k < sizeof sigmas / sizeof sigmas[0]; k++) {
         double rss = 0.0;
         for (size_t i = 0; i < n; i++) {
             if (trips[i].holdout)
                 continue;
-            *diag = *veh;
-            diag->preprocess.speed_sigma_s =
-                trips[i].raw->ch[TRIP_CH_RPM] ? 0.0 : veh->preprocess.speed_sigma_s;
-            diag->preprocess.distance_sigma_s = diag->preprocess.elevation_sigma_s = sigmas[k];
+            diag_view(veh, trips[i].raw, sigmas[k], diag);
             tw_status st = pipeline_run(trips[i].raw, diag, trips[i].payload_kg, scratch, err);
             if (st)
                 return st;
@@ -1204,7 +1215,7 @@ static tw_status choose_slope_sigma(const vehicle *veh, const doctor_trip *trips
         }
         if (rss < best) {
             best = rss;
-            *sigma = sigmas[k];
+            *sigma_m = sigmas[k];
         }
     }
     pipeline_result_free(scratch);
@@ -1446,7 +1457,8 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
 
     /* three views: 0 diagnostic, 1 the profile's, 2 diagnostic with another
      * slope smoothing (does the evidence survive it?) */
-    const double alt_sigma = slope_sigma < 4.0 ? slope_sigma + 4.0 : 2.0 * slope_sigma;
+    const double alt_sigma = slope_sigma < 25.0 ? 25.0 : slope_sigma >= 50.0 ? slope_sigma / 2.0
+                                                                             : 2.0 * slope_sigma;
     c.slope_sigma = slope_sigma;
     c.alt_sigma = alt_sigma;
     int fold = 0;
@@ -1454,14 +1466,10 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         for (int w = 0; w < N_VIEWS; w++) {
             pipeline_result *p = &pr[N_VIEWS * i + (size_t)w];
             pipeline_result_init(p);
-            *diag = *veh;
-            if (w != 1) {
-                /* the diagnostic views keep speed smoothing for speed not from rpm */
-                diag->preprocess.distance_sigma_s = diag->preprocess.elevation_sigma_s =
-                    w == 0 ? slope_sigma : alt_sigma;
-                diag->preprocess.speed_sigma_s =
-                    trips[i].raw->ch[TRIP_CH_RPM] ? 0.0 : veh->preprocess.speed_sigma_s;
-            }
+            if (w == 1)
+                *diag = *veh;
+            else
+                diag_view(veh, trips[i].raw, w == 0 ? slope_sigma : alt_sigma, diag);
             st = pipeline_run(trips[i].raw, diag, trips[i].payload_kg, p, err);
             if (st) {
                 char msg[TW_ERROR_MESSAGE_MAX];
@@ -1610,8 +1618,8 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     if (!info ||
         !cJSON_AddStringToObject(info, "preprocess",
                                  opt.preprocess == DOCTOR_PP_DIAGNOSTIC
-                                     ? "diagnostic (speed smoothing off for rpm speed; one sigma "
-                                       "for distance and elevation)"
+                                     ? "diagnostic (speed smoothing off for rpm speed; grade "
+                                       "over distance travelled, slope_sigma_m)"
                                      : "profile") ||
         !cJSON_AddStringToObject(info, "holdout",
                                  c.has_explicit_holdout ? "given held-out trips"
@@ -1620,7 +1628,7 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         !cJSON_AddNumberToObject(info, "fitting_trips", (double)n_fit) ||
         !cJSON_AddNumberToObject(info, "heldout_trips", (double)(n - n_fit)) ||
         !cJSON_AddNumberToObject(info, "t_min", opt.t_min) ||
-        !cJSON_AddNumberToObject(info, "slope_sigma_s", slope_sigma)) {
+        !cJSON_AddNumberToObject(info, "slope_sigma_m", slope_sigma)) {
         st = TW_ENOMEM;
         goto out_free;
     }

@@ -151,6 +151,58 @@ static void smooth_segments(double *x, size_t n, const unsigned char *seg, doubl
     }
 }
 
+/* Grade over distance travelled instead of time: in each segment, the slope
+ * at second k is the Gaussian-weighted least-squares line of elevation
+ * against cumulative distance x, weights exp(-(x_j - x_k)^2 / 2 sigma_m^2)
+ * over |x_j - x_k| <= 3 sigma_m. Standing still adds samples at one x (their
+ * altitude noise averages out instead of becoming grade), and the window
+ * covers the same stretch of road at any speed. A window whose distance
+ * spread is below sigma_m / 10 (not enough travel) gives grade 0. OUT dh[k] =
+ * grade x dist[k], the per-second elevation difference that grade implies
+ * (step 6 divides it by dist[k] again). scratch holds n doubles (x). */
+static void slope_over_distance(const double *h, const double *dist, size_t n,
+                                const unsigned char *seg, double sigma_m, double *scratch,
+                                double *dh)
+{
+    const double reach = 3.0 * sigma_m, inv2s2 = 1.0 / (2.0 * sigma_m * sigma_m);
+    const double min_var = 0.01 * sigma_m * sigma_m;
+    size_t a = 0;
+    while (a < n) {
+        size_t b = a + 1;
+        while (b < n && !seg[b])
+            b++;
+        double *x = scratch;
+        x[a] = 0.0;
+        for (size_t k = a + 1; k < b; k++)
+            x[k] = x[k - 1] + (dist[k] > 0.0 ? dist[k] : 0.0);
+        size_t lo = a, hi = a; /* window [lo, hi) */
+        for (size_t k = a; k < b; k++) {
+            while (x[k] - x[lo] > reach)
+                lo++;
+            if (hi < k + 1)
+                hi = k + 1;
+            while (hi < b && x[hi] - x[k] <= reach)
+                hi++;
+            double sw = 0.0, sx = 0.0, sh = 0.0;
+            for (size_t j = lo; j < hi; j++) {
+                double u = x[j] - x[k], w = exp(-u * u * inv2s2);
+                sw += w;
+                sx += w * u;
+                sh += w * (h[j] - h[k]);
+            }
+            double mx = sx / sw, mh = sh / sw, sxx = 0.0, sxh = 0.0;
+            for (size_t j = lo; j < hi; j++) {
+                double u = x[j] - x[k], w = exp(-u * u * inv2s2);
+                sxx += w * (u - mx) * (u - mx);
+                sxh += w * (u - mx) * (h[j] - h[k] - mh);
+            }
+            double grade = sxx > min_var * sw ? sxh / sxx : 0.0;
+            dh[k] = grade * dist[k];
+        }
+        a = b;
+    }
+}
+
 typedef struct sample_key {
     double t;
     size_t i;
@@ -500,7 +552,11 @@ tw_status preprocess_run(const trip_raw *raw, const vehicle *veh,
     /* 5. smoothing within segments */
     smooth_segments(v, K, out->seg_start, ps->speed_sigma_s, scratch);
     smooth_segments(out->dist_m, K, out->seg_start, ps->distance_sigma_s, scratch);
-    smooth_segments(out->dh_m, K, out->seg_start, ps->elevation_sigma_s, scratch);
+    if (ps->slope_sigma_m > 0.0) /* extension: grade over distance (docs/model.md) */
+        slope_over_distance(out->elev_m, out->dist_m, K, out->seg_start, ps->slope_sigma_m,
+                            scratch, out->dh_m);
+    else
+        smooth_segments(out->dh_m, K, out->seg_start, ps->elevation_sigma_s, scratch);
 
     /* 6. slope with the outlier rules */
     out->n_slope_outliers = 0;

@@ -50,11 +50,12 @@ static const vehicle_effect_info effects_[] = {
 };
 #undef EFFECT_
 
-#define PREPROCESS_KEYS(XX) \
-    XX(speed_sigma_s)       \
-    XX(distance_sigma_s)    \
-    XX(elevation_sigma_s)   \
+#define PREPROCESS_TIME_KEYS(XX) \
+    XX(speed_sigma_s)            \
+    XX(distance_sigma_s)         \
+    XX(elevation_sigma_s)        \
     XX(max_gap_s)
+#define PREPROCESS_KEYS(XX) PREPROCESS_TIME_KEYS(XX) XX(slope_sigma_m)
 
 const vehicle_param_info *vehicle_params(size_t *n)
 {
@@ -239,8 +240,13 @@ tw_status vehicle_validate(const vehicle *v, tw_error *err)
     if (!isfinite(v->preprocess.key) || v->preprocess.key < 0.0 || v->preprocess.key > 600.0) \
         return tw_error_set(err, TW_ERANGE, 0, #key, "preprocess.%s = %g is outside [0, 600] s", \
                             #key, v->preprocess.key);
-    PREPROCESS_KEYS(PP_CHECK_)
+    PREPROCESS_TIME_KEYS(PP_CHECK_)
 #undef PP_CHECK_
+    if (!isfinite(v->preprocess.slope_sigma_m) || v->preprocess.slope_sigma_m < 0.0 ||
+        v->preprocess.slope_sigma_m > PREPROCESS_SLOPE_SIGMA_MAX_M)
+        return tw_error_set(err, TW_ERANGE, 0, "slope_sigma_m",
+                            "preprocess.slope_sigma_m = %g is outside [0, %g] m",
+                            v->preprocess.slope_sigma_m, PREPROCESS_SLOPE_SIGMA_MAX_M);
     if (v->preprocess.speed_sigma_s > PREPROCESS_SIGMA_MAX_S ||
         v->preprocess.distance_sigma_s > PREPROCESS_SIGMA_MAX_S ||
         v->preprocess.elevation_sigma_s > PREPROCESS_SIGMA_MAX_S)
@@ -436,7 +442,7 @@ static tw_status preprocess_from_json(preprocess_settings *p, const cJSON *obj, 
         if (!dst)
             return tw_error_set(err, TW_EINVAL, 0, it->string,
                                 "unknown preprocess setting '%s' (speed_sigma_s, "
-                                "distance_sigma_s, elevation_sigma_s, max_gap_s)",
+                                "distance_sigma_s, elevation_sigma_s, max_gap_s, slope_sigma_m)",
                                 it->string);
         tw_status st = json_double(it, it->string, dst, err);
         if (st)

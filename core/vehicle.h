@@ -18,6 +18,7 @@
 #define VEHICLE_NAME_MAX 128
 #define GRAVITY_MPS2 9.81 /* model.md section 1 */
 #define PREPROCESS_SIGMA_MAX_S 200.0 /* s, largest smoothing sigma accepted */
+#define PREPROCESS_SLOPE_SIGMA_MAX_M 1000.0 /* m, largest slope_sigma_m accepted */
 
 typedef enum sim_discretization {
     SIM_BACKWARD = 0, /* v[n] in every term (paper 000 as written; default) */
@@ -44,6 +45,11 @@ typedef struct preprocess_settings {
     double distance_sigma_s;  /* s, of per-second distance (4); 0 = off */
     double elevation_sigma_s; /* s, of elevation difference (10); 0 = off */
     double max_gap_s;         /* s, longer gaps split the trip (30) */
+    /* m, extension (docs/model.md): > 0 takes the grade from a Gaussian-
+     * weighted line of elevation against distance travelled (sigma in metres)
+     * instead of smoothed dh / dx over time; elevation_sigma_s is then unused.
+     * 0 (default) = model.md section 4 as written. */
+    double slope_sigma_m;
 } preprocess_settings;
 
 typedef struct vehicle {

@@ -783,13 +783,13 @@ static void print_report_lines(const cJSON *rep)
                cJSON_GetObjectItemCaseSensitive(nc, "effect")->valuestring, jnum(nc, "t"),
                cJSON_GetObjectItemCaseSensitive(nc, "rejected_because")->valuestring);
     printf("  RMSE %.1f -> %.1f W (held-out %.1f -> %.1f W); Wh/km error %+.2f -> %+.2f %% "
-           "(held-out %+.2f -> %+.2f %%); slope sigma %g s\n",
+           "(held-out %+.2f -> %+.2f %%); grade sigma %g m\n",
            blk(rep, "baseline", "rmse_w"), blk(rep, "final", "rmse_w"),
            blk(rep, "baseline", "holdout_rmse_w"), blk(rep, "final", "holdout_rmse_w"),
            blk(rep, "baseline", "wh_per_km_error_pct"), blk(rep, "final", "wh_per_km_error_pct"),
            blk(rep, "baseline", "holdout_wh_per_km_error_pct"),
            blk(rep, "final", "holdout_wh_per_km_error_pct"),
-           jnum(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_s"));
+           jnum(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_m"));
     const cJSON *w;
     int nw = 0;
     cJSON_ArrayForEach(w, cJSON_GetObjectItemCaseSensitive(rep, "where"))

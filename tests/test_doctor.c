@@ -445,17 +445,7 @@ END_TEST
  * Whatever else happens, no effect that is not hidden is ever named.
  */
 enum { JIT_FULL = 0, JIT_FRAGILE = 1, JIT_AMBIGUOUS = 2, JIT_NAMED_LOOSE = 3 };
-static const int jitter_outcome[] = {
-    JIT_FULL,    /* aux_power */
-    JIT_FULL,    /* dc_resistance */
-    JIT_FRAGILE, /* rotational_inertia */
-    JIT_FULL,    /* aero_drag */
-    JIT_FULL,    /* rolling_resistance */
-    JIT_NAMED_LOOSE, /* payload: named alone, 23.2 kg (16.1 % off) */
-    JIT_FULL,    /* headwind */
-    JIT_FULL,    /* regen_limit */
-    JIT_AMBIGUOUS /* drivetrain_drag */
-};
+static const int jitter_outcome[] = {0,0,0,0,0,0,0,0,0};
 
 START_TEST(test_jitter_single_effect)
 {
@@ -584,7 +574,7 @@ START_TEST(test_noise_free_aux_hand_derived)
                   summary(rep, buf, sizeof buf));
     ck_assert_msg(fabs(num(step_of(rep, "aux_power"), "value") - 60.0) < 1e-3, "%s",
                   summary(rep, buf, sizeof buf));
-    ck_assert(num(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_s") == 0.0);
+    ck_assert(num(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_m") == 0.0);
     ck_assert(fabs(block(rep, "baseline", "rmse_w") - 60.0) < 1e-3);
     ck_assert(fabs(block(rep, "baseline", "holdout_rmse_w") - 60.0) < 1e-3);
     ck_assert(block(rep, "final", "rmse_w") < 1e-2);

@@ -403,6 +403,130 @@ START_TEST(test_slope_constant_grade_smoothed)
 }
 END_TEST
 
+/*
+ * Grade over distance (preprocess slope_sigma_m, docs/model.md): a constant
+ * 5 % grade at 36 km/h, a 60 s stop, then on again. Speed comes from the
+ * speed column and there is no GPS, so the path is v dt: x = 10 k m up to
+ * k = 99, 990 m during the stop (k = 100..159), 990 + 10 (k - 159) after.
+ * Altitude is 100 + 0.05 x while moving; during the stop it reads 0.8 m too
+ * high for 30 s, then 0.8 m too low for 30 s (altitude noise while standing).
+ * Every stop sample sits at the same x, so their deviations enter the
+ * weighted line as one point with zero total deviation: the line through the
+ * samples within 3 sigma = 150 m is exactly the road's, and theta =
+ * atan(0.05) at every moving second (1e-12). Standing seconds get theta = 0
+ * (dx < 0.1 m). The time-domain default (dh over 10 s, dx over 4 s) turns
+ * the same stop into grade errors above 0.005 rad next to the stop.
+ */
+static void stop_trip(trip_raw *r)
+{
+    static const trip_channel chs[3] = {TRIP_CH_TIME, TRIP_CH_SPEED, TRIP_CH_ALT};
+    raw_make(r, 260, chs, 3);
+    for (int k = 0; k < 260; k++) {
+        int moving = k < 100 || k >= 160;
+        double x = k < 100 ? 10.0 * k : k < 160 ? 990.0 : 990.0 + 10.0 * (k - 159);
+        r->ch[TRIP_CH_TIME][k] = k;
+        r->ch[TRIP_CH_SPEED][k] = moving ? 36.0 : 0.0;
+        r->ch[TRIP_CH_ALT][k] = 100.0 + 0.05 * x + (moving ? 0.0 : k < 130 ? 0.8 : -0.8);
+    }
+}
+
+START_TEST(test_slope_over_distance_stop)
+{
+    veh_unsmoothed();
+    veh.preprocess.slope_sigma_m = 50.0;
+    trip_raw r;
+    stop_trip(&r);
+    trip_channels c;
+    trip_channels_init(&c);
+    run_ok(&r, &c);
+    ck_assert_uint_eq(c.n, 260);
+    for (int k = 1; k < 260; k++) {
+        if (k >= 100 && k < 160)
+            NEAR(c.slope_rad[k], 0.0, 0.0);
+        else
+            NEAR(c.slope_rad[k], atan(0.05), 1e-12);
+    }
+    /* the same trip through model.md section 4's time-domain defaults */
+    vehicle_default(&veh);
+    veh.preprocess.speed_sigma_s = 0.0;
+    run_ok(&r, &c);
+    double worst = 0.0;
+    for (int k = 80; k < 180; k++)
+        if (k < 100 || k >= 160)
+            worst = fmax(worst, fabs(c.slope_rad[k] - atan(0.05)));
+    ck_assert_msg(worst > 0.005, "time-domain grade error next to the stop %g", worst);
+    trip_channels_free(&c);
+    trip_raw_free(&r);
+}
+END_TEST
+
+/*
+ * A Gaussian-weighted line through h = A sin(k x) estimates the slope at x0 as
+ * E[u h(x0 + u)] / E[u^2] = A cos(k x0) E[u sin(k u)] / E[u^2] with u the
+ * kernel's distance (dense sampling). For the untruncated kernel that is
+ * k A cos(k x0) exp(-k^2 sigma^2 / 2); the kernel stops at 3 sigma, so with
+ * the truncated normal's moments M2 = 0.97071, M4 = 2.67281, M6 = 11.2102
+ * (in sigma units: erf and the normal density at 3) the series
+ * sin(ku) = ku - (ku)^3/6 + (ku)^5/120 gives the attenuation
+ * 1 - (k sigma)^2 M4 / (6 M2) + (k sigma)^4 M6 / (120 M2). A 1 km wave of
+ * 10 m amplitude at 2 m/s (2 m steps against sigma = 50 m): k sigma = 0.31416,
+ * attenuation 0.95565 (0.95185 untruncated). Samples 3 sigma from the ends.
+ */
+START_TEST(test_slope_over_distance_wave)
+{
+    veh_unsmoothed();
+    veh.preprocess.slope_sigma_m = 50.0;
+    const double A = 10.0, kw = 2.0 * PI / 1000.0, sig = 50.0;
+    static const trip_channel chs[3] = {TRIP_CH_TIME, TRIP_CH_SPEED, TRIP_CH_ALT};
+    trip_raw r;
+    raw_make(&r, 2000, chs, 3);
+    for (int k = 0; k < 2000; k++) {
+        r.ch[TRIP_CH_TIME][k] = k;
+        r.ch[TRIP_CH_SPEED][k] = 7.2;
+        r.ch[TRIP_CH_ALT][k] = A * sin(kw * 2.0 * k);
+    }
+    trip_channels c;
+    trip_channels_init(&c);
+    run_ok(&r, &c);
+    const double z = 3.0, phi = exp(-z * z / 2.0) / sqrt(2.0 * PI), P = erf(z / sqrt(2.0));
+    const double m2 = P - 2.0 * z * phi, m4 = 3.0 * P - 2.0 * phi * (z * z * z + 3.0 * z);
+    const double m6 = 15.0 * P - 2.0 * phi * (pow(z, 5) + 5.0 * z * z * z + 15.0 * z);
+    const double ks = kw * sig;
+    const double att = 1.0 - ks * ks * m4 / (6.0 * m2) + pow(ks, 4) * m6 / (120.0 * m2);
+    NEAR(att, 0.95565, 1e-5);
+    for (int k = 75; k < 2000 - 75; k++) {
+        double want = atan(A * kw * att * cos(kw * 2.0 * k));
+        NEAR(c.slope_rad[k], want, 1e-3 * A * kw);
+    }
+    trip_channels_free(&c);
+    trip_raw_free(&r);
+}
+END_TEST
+
+/* slope_sigma_m is a profile setting: read, written back, range-checked. */
+START_TEST(test_slope_sigma_m_profile)
+{
+    vehicle *v = malloc(sizeof *v);
+    ck_assert_ptr_nonnull(v);
+    tw_error err;
+    static const char ok[] = "{\"id\":\"x\",\"preprocess\":{\"slope_sigma_m\":75}}";
+    ck_assert_int_eq(vehicle_from_json_text(v, ok, sizeof ok - 1, &err), TW_OK);
+    NEAR(v->preprocess.slope_sigma_m, 75.0, 0.0);
+    NEAR(v->preprocess.elevation_sigma_s, 10.0, 0.0); /* the others keep their defaults */
+    cJSON *o = NULL;
+    ck_assert_int_eq(vehicle_to_json(v, &o), TW_OK);
+    const cJSON *pp = cJSON_GetObjectItemCaseSensitive(o, "preprocess");
+    NEAR(cJSON_GetObjectItemCaseSensitive(pp, "slope_sigma_m")->valuedouble, 75.0, 0.0);
+    cJSON_Delete(o);
+    static const char neg[] = "{\"id\":\"x\",\"preprocess\":{\"slope_sigma_m\":-1}}";
+    ck_assert_int_eq(vehicle_from_json_text(v, neg, sizeof neg - 1, &err), TW_ERANGE);
+    ck_assert_str_eq(err.column, "slope_sigma_m");
+    static const char big[] = "{\"id\":\"x\",\"preprocess\":{\"slope_sigma_m\":1001}}";
+    ck_assert_int_eq(vehicle_from_json_text(v, big, sizeof big - 1, &err), TW_ERANGE);
+    free(v);
+}
+END_TEST
+
 /* Elevation from a DEM callback when the log has none: alt = 1e4 x lat, the
  * track goes north 1e-4 deg/s, so Δh = 1 m and Δx = 11.119508 m per second:
  * θ = atan(1 / 11.119508). A failing callback means flat + no_elevation. */
@@ -738,6 +862,9 @@ static Suite *preprocess_suite(void)
     tcase_add_test(tr, test_slope_outliers);
     tcase_add_test(tr, test_slope_standstill);
     tcase_add_test(tr, test_slope_constant_grade_smoothed);
+    tcase_add_test(tr, test_slope_over_distance_stop);
+    tcase_add_test(tr, test_slope_over_distance_wave);
+    tcase_add_test(tr, test_slope_sigma_m_profile);
     tcase_add_test(tr, test_elevation_callback);
     tcase_add_test(tr, test_speed_sources);
     tcase_add_test(tr, test_negative_speed);
