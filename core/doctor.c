@@ -32,7 +32,9 @@
 #define KMAX 10    /* columns of one fit */
 #define FOLD_MAX 64
 #define SINGLE_TRIP_BLOCKS 3
-#define SLOPE_SIGMAS_M {0.0, 25.0, 50.0, 75.0, 100.0} /* m of travel; 0 = raw grades */
+/* m of travel: 0 (raw grades) and 25 m x 1.5^k up to 427 m */
+#define SLOPE_SIGMAS_M {0.0, 25.0, 37.5, 56.25, 84.375, 126.5625, 189.84375, 284.765625, 427.1484375}
+#define SLOPE_SIGMA_STEP 1.5
 #define SCREEN_TOP 4
 #define N_VIEWS 3 /* candidates refitted nonlinearly per step */
 
@@ -1186,17 +1188,23 @@ static void diag_view(const vehicle *veh, const trip_raw *raw, double slope_m, v
     diag->preprocess.slope_sigma_m = slope_m;
 }
 
-/* The diagnostic view's grade sigma: the one among SLOPE_SIGMAS_M that
- * leaves the smallest baseline residual on the fitting trips (better grades,
- * smaller residual: 0 with exact GPS, larger with altitude noise). OUT
- * *sigma_m. scratch is a pipeline_result the caller owns (reused). */
+/* The diagnostic view's grade sigma. Among SLOPE_SIGMAS_M, *best_m leaves
+ * the smallest baseline residual on the fitting trips: the grade with the
+ * least error (0 with exact GPS, more smoothing with more altitude noise).
+ * That balance is struck for the residual, where noise and attenuation both
+ * cost; in the mass-shaped signatures they pull opposite ways (noise towards
+ * less mass, errors-in-variables; attenuation of real hills towards more),
+ * and they cancel one step (1.5x) below it: measured at 0.3, 1 and 2 m of
+ * altitude noise, docs/doctor.md. OUT *sigma_m = that one step below (*best_m
+ * when it is 0 or the smallest), *best_m the residual's best (the robustness
+ * view). scratch is a pipeline_result the caller owns (reused). */
 static tw_status choose_slope_sigma(const vehicle *veh, const doctor_trip *trips, size_t n,
                                     vehicle *diag, pipeline_result *scratch, double *sigma_m,
-                                    tw_error *err)
+                                    double *best_m, tw_error *err)
 {
     static const double sigmas[] = SLOPE_SIGMAS_M;
     double best = INFINITY;
-    *sigma_m = 0.0;
+    size_t kbest = 0;
     for (size_t k = 0; k < sizeof sigmas / sizeof sigmas[0]; k++) {
         double rss = 0.0;
         for (size_t i = 0; i < n; i++) {
@@ -1215,9 +1223,11 @@ static tw_status choose_slope_sigma(const vehicle *veh, const doctor_trip *trips
         }
         if (rss < best) {
             best = rss;
-            *sigma_m = sigmas[k];
+            kbest = k;
         }
     }
+    *best_m = sigmas[kbest];
+    *sigma_m = kbest > 1 ? sigmas[kbest - 1] : sigmas[kbest];
     pipeline_result_free(scratch);
     pipeline_result_init(scratch);
     return TW_OK;
@@ -1451,14 +1461,16 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
 
     double slope_sigma;
     pipeline_result_init(&pr[0]);
-    st = choose_slope_sigma(veh, trips, n, diag, &pr[0], &slope_sigma, err);
+    double best_sigma;
+    st = choose_slope_sigma(veh, trips, n, diag, &pr[0], &slope_sigma, &best_sigma, err);
     if (st)
         goto out_free;
 
     /* three views: 0 diagnostic, 1 the profile's, 2 diagnostic with another
      * slope smoothing (does the evidence survive it?) */
-    const double alt_sigma = slope_sigma < 25.0 ? 25.0 : slope_sigma >= 50.0 ? slope_sigma / 2.0
-                                                                             : 2.0 * slope_sigma;
+    const double alt_sigma = best_sigma > slope_sigma ? best_sigma
+                                                      : slope_sigma > 0.0 ? slope_sigma * SLOPE_SIGMA_STEP
+                                                                          : 25.0;
     c.slope_sigma = slope_sigma;
     c.alt_sigma = alt_sigma;
     int fold = 0;

@@ -429,24 +429,14 @@ END_TEST
 /* ---- 4. GPS jitter 0.3 m ------------------------------------------------------ */
 
 /*
- * Measured (docs/doctor.md, "GPS jitter"): with 0.3 m AR(1) jitter on the
- * standard set, 7 of the 9 effects are recovered in full. Two are not named,
- * and the report says why:
- *   rotational_inertia: selected (about 16 kg) but FRAGILE: with another
- *     slope smoothing its value moves more than the tolerance - jittered
- *     grades bias the acceleration-shaped signature;
- *   drivetrain_drag: the best candidate is rolling_resistance, reported
- *     AMBIGUOUS together with drivetrain_drag (at the motor shaft 0.5 Nm is
- *     about 9 N at the wheel, like crr 0.0038 at 238 kg; only the payload
- *     spread and the regen quadrant tell them apart, and jitter hides that).
- *   payload: named alone but 23.2 kg for 20 (16.1 %, just outside 15 %):
- *     grade errors from jittered altitude load the mass signature; asserted
- *     within 20 %.
- * Whatever else happens, no effect that is not hidden is ever named.
+ * GPS jitter 0.3 m (AR(1), correlation 0.95; 0.45 m of altitude noise) on the
+ * standard set: every effect is named alone, within 15 %, and the gap
+ * shrinks. This holds because the diagnostic view takes the grade over
+ * distance travelled (preprocess slope_sigma_m, docs/doctor.md section 1):
+ * with the time-domain grade of model.md section 4, 3 of the 9 were not
+ * recovered (payload +16 %, rotational_inertia fragile, drivetrain_drag
+ * ambiguous). Whatever else happens, no effect that is not hidden is named.
  */
-enum { JIT_FULL = 0, JIT_FRAGILE = 1, JIT_AMBIGUOUS = 2, JIT_NAMED_LOOSE = 3 };
-static const int jitter_outcome[] = {0,0,0,0,0,0,0,0,0};
-
 START_TEST(test_jitter_single_effect)
 {
     setup();
@@ -465,36 +455,10 @@ START_TEST(test_jitter_single_effect)
     cJSON_ArrayForEach(it, cJSON_GetObjectItemCaseSensitive(rep, "named"))
         ck_assert_msg(strcmp(it->valuestring, h->id) == 0, "%s: FALSE NAME %s (%s)", what,
                       it->valuestring, summary(rep, buf, sizeof buf));
-    switch (jitter_outcome[_i]) {
-    case JIT_FULL:
-        assert_named_exactly(rep, h, 1, what);
-        assert_gap_shrinks(rep, what);
-        break;
-    case JIT_NAMED_LOOSE: {
-        char buf2[512];
-        ck_assert_msg(n_named(rep) == 1 && is_named(rep, h->id), "%s: %s", what,
-                      summary(rep, buf2, sizeof buf2));
-        ck_assert_msg(rel_err(h->param, num(step_of(rep, h->id), "value"), h->value) <= 0.20,
-                      "%s: %s", what, summary(rep, buf2, sizeof buf2));
-        assert_gap_shrinks(rep, what);
-        break;
-    }
-    case JIT_FRAGILE: {
-        const cJSON *s = step_of(rep, h->id);
-        ck_assert_msg(s && flag(s, "fragile") && !is_named(rep, h->id),
-                      "%s: expected %s selected but fragile (%s)", what, h->id,
-                      summary(rep, buf, sizeof buf));
-        /* its value still has the right sign and magnitude */
-        ck_assert_msg(rel_err(h->param, num(s, "value"), h->value) <= 0.5, "%s: %s", what,
-                      summary(rep, buf, sizeof buf));
-        break;
-    }
-    case JIT_AMBIGUOUS:
-        ck_assert_msg(n_named(rep) == 0 && in_ambiguous(rep, h->id), "%s: expected %s reported "
-                      "ambiguous and nothing named (%s)", what, h->id,
-                      summary(rep, buf, sizeof buf));
-        break;
-    }
+    assert_named_exactly(rep, h, 1, what);
+    assert_gap_shrinks(rep, what);
+    /* noisy altitude: the view smooths the grade over some tens of metres */
+    ck_assert(num(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_m") >= 25.0);
     cJSON_Delete(rep);
     free_trips(&ts);
 }
