@@ -1135,7 +1135,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
     unsigned named_mask = 0;
     memcpy(theta_named, theta0, c->ne * sizeof *theta_named);
     for (int i = 0; i < r->n_steps; i++)
-        if (!r->steps[i].ambiguous && !r->steps[i].fragile) {
+        if (!r->steps[i].ambiguous && !r->steps[i].fragile && !r->steps[i].weak_alone) {
             theta_named[r->steps[i].effect] = r->steps[i].value;
             named_set[kn++] = r->steps[i].effect;
             named_mask |= 1u << r->steps[i].effect;

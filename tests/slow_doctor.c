@@ -81,7 +81,8 @@ static const condition conds[] = {
 #define N_CONDS (int)(sizeof conds / sizeof conds[0])
 
 static int n_seeds = 5;
-static long n_runs = 0, bounded_false = 0, n_worse = 0, pair_false = 0;
+static long n_runs = 0, bounded_false = 0, n_worse = 0, pair_false = 0, n_final_moved = 0;
+
 static int in_pairs = 0; /* pairs: false names counted, not bounded */
 static double run_seconds = 0.0;
 
@@ -112,6 +113,15 @@ static double jnum(const cJSON *o, const char *k)
 static double blk(const cJSON *rep, const char *b, const char *k)
 {
     return jnum(cJSON_GetObjectItemCaseSensitive(rep, b), k);
+}
+
+/* A report that names nothing must leave "final" at "baseline" (final is
+ * what applying the report gives); counts the reports where it does not. */
+static void check_final(const cJSON *rep)
+{
+    if (cJSON_GetArraySize(cJSON_GetObjectItemCaseSensitive(rep, "named")) == 0 &&
+        fabs(blk(rep, "final", "rmse_w") - blk(rep, "baseline", "rmse_w")) > 1e-9)
+        n_final_moved++;
 }
 
 static int named_has(const cJSON *rep, const char *id)
@@ -250,6 +260,7 @@ static int run_set(const condition *c, uint64_t base, const hidden *h, int nh, d
     oc->worse = blk(rep, "final", "rmse_w") > blk(rep, "baseline", "rmse_w") + 1e-9;
     if (oc->worse)
         n_worse++;
+    check_final(rep);
     steps_text(rep, oc->steps, sizeof oc->steps);
     if (c->bounded && oc->false_names) {
         if (in_pairs)
@@ -442,15 +453,16 @@ static int profile_preprocessing(void)
 }
 
 /* Least-squares value of one effect alone on the residual of a set (no
- * selection): sum r s / sum s^2 with s the finite-difference signature. */
+ * selection): sum r s / sum s^2 with s the finite-difference signature.
+ * OUT *rss (may be NULL): the baseline residual sum of squares, W^2. */
 static int ls_single(const vehicle *v, trip_raw *raw, const double *payload, int n,
-                     const char *param, double h, double *value)
+                     const char *param, double h, double *value, double *rss)
 {
     vehicle *w = malloc(sizeof *w);
     pipeline_result a, b;
     pipeline_result_init(&a);
     pipeline_result_init(&b);
-    double rs = 0.0, ss = 0.0;
+    double rs = 0.0, ss = 0.0, rr = 0.0;
     int rc = w ? 0 : -1;
     for (int i = 0; i < n && !rc; i++) {
         tw_error err;
@@ -465,14 +477,18 @@ static int ls_single(const vehicle *v, trip_raw *raw, const double *payload, int
         }
         for (size_t t = 0; t < a.ch.n; t++) {
             double sg = (b.p_bat_w[t] - a.p_bat_w[t]) / h;
-            rs += (a.ch.p_meas_w[t] - a.p_bat_w[t]) * sg;
+            double r = a.ch.p_meas_w[t] - a.p_bat_w[t];
+            rs += r * sg;
             ss += sg * sg;
+            rr += r * r;
         }
     }
     pipeline_result_free(&a);
     pipeline_result_free(&b);
     free(w);
     *value = ss > 0.0 ? rs / ss : NAN;
+    if (rss)
+        *rss = rr;
     return rc;
 }
 
@@ -522,8 +538,8 @@ static int bias_decomposition(void)
             v->preprocess.distance_sigma_s = pp[k].sd;
             v->preprocess.elevation_sigma_s = pp[k].se;
             double x[2];
-            int rc = ls_single(v, raw, pl, 4, "inertial_mass_kg", 5.0, &x[0]) ||
-                     ls_single(v, raw, pl, 4, "payload_delta_kg", 5.0, &x[1]);
+            int rc = ls_single(v, raw, pl, 4, "inertial_mass_kg", 5.0, &x[0], NULL) ||
+                     ls_single(v, raw, pl, 4, "payload_delta_kg", 5.0, &x[1], NULL);
             for (int i = 0; i < 4; i++)
                 trip_raw_free(&raw[i]);
             if (rc) {
@@ -541,6 +557,91 @@ static int bias_decomposition(void)
         fflush(stdout);
     }
     free(v);
+    return 0;
+}
+
+/* Why the diagnostic view's grade sigma sits one step below the residual's
+ * best (core/doctor.c choose_slope_sigma): nothing hidden, noise 2 A, the 4
+ * fitting trips of each seed set with altitude noise; grade over distance
+ * at each sigma of the doctor's grid; payload fitted alone (no selection),
+ * the mean over the sets, and the baseline RSS against the smallest. */
+static int grade_sigma_table(void)
+{
+    static const double sig[] = {25.0, 37.5, 56.25, 84.375, 126.5625, 189.84375, 284.765625,
+                                 427.1484375};
+    static const double jit[] = {0.3, 1.0, 2.0};
+    enum { NS = sizeof sig / sizeof sig[0], NJ = sizeof jit / sizeof jit[0] };
+    double pay[NJ][NS] = {{0}}, rss[NJ][NS] = {{0}};
+    vehicle *v = malloc(sizeof *v);
+    if (!v)
+        return -1;
+    for (int j = 0; j < NJ; j++)
+        for (int s = 0; s < n_seeds; s++) {
+            trip_raw raw[4];
+            double pl[4];
+            for (int i = 0; i < 4; i++) {
+                synth_options o;
+                synth_options_default(&o);
+                o.kind = (i + 1) % 2 ? SYNTH_CITY : SYNTH_HIGHWAY;
+                o.minutes = 40.0;
+                o.seed = 2000u + seed_base(s) + (uint64_t)i + 1;
+                o.payload_kg = pl[i] = 70.0 + 15.0 * (i + 1);
+                o.noise_a = 2.0;
+                o.gps_jitter_m = jit[j];
+                tw_error err;
+                if (synth_generate(&veh, &o, &raw[i], NULL, &err) != TW_OK) {
+                    for (int q = 0; q < i; q++)
+                        trip_raw_free(&raw[q]);
+                    free(v);
+                    return -1;
+                }
+            }
+            int rc = 0;
+            for (int k = 0; k < NS && !rc; k++) {
+                *v = veh;
+                v->preprocess.speed_sigma_s = v->preprocess.distance_sigma_s = 0.0;
+                v->preprocess.slope_sigma_m = sig[k];
+                double x, r;
+                rc = ls_single(v, raw, pl, 4, "payload_delta_kg", 5.0, &x, &r);
+                pay[j][k] += x / n_seeds;
+                rss[j][k] += r;
+            }
+            for (int i = 0; i < 4; i++)
+                trip_raw_free(&raw[i]);
+            if (rc) {
+                free(v);
+                return -1;
+            }
+        }
+    free(v);
+    printf("\n## Grade over distance: which sigma, and what it does to the mass signature\n\n");
+    printf("Nothing hidden, noise 2 A, 4 fitting trips x %d seed sets. Each cell: payload_delta_kg "
+           "fitted alone (mean over the sets; 0 is right), then the baseline RSS as %% above the "
+           "smallest of its column. B marks the residual's best sigma, D the doctor's choice (one "
+           "step below B).\n\n| grade sigma m |",
+           n_seeds);
+    for (int j = 0; j < NJ; j++)
+        printf(" jitter %.1f m |", jit[j]);
+    printf("\n|---|");
+    for (int j = 0; j < NJ; j++)
+        printf("---|");
+    printf("\n");
+    int best[NJ];
+    for (int j = 0; j < NJ; j++) {
+        best[j] = 0;
+        for (int k = 1; k < NS; k++)
+            if (rss[j][k] < rss[j][best[j]])
+                best[j] = k;
+    }
+    for (int k = 0; k < NS; k++) {
+        printf("| %.1f |", sig[k]);
+        for (int j = 0; j < NJ; j++)
+            printf(" %+.2f kg, +%.1f %%%s |", pay[j][k],
+                   100.0 * (rss[j][k] / rss[j][best[j]] - 1.0),
+                   k == best[j] ? " B" : k + 1 == best[j] ? " D" : "");
+        printf("\n");
+    }
+    fflush(stdout);
     return 0;
 }
 
@@ -767,6 +868,7 @@ static void print_report_lines(const cJSON *rep)
 {
     char steps[400];
     steps_text(rep, steps, sizeof steps);
+    check_final(rep);
     printf("  named: ");
     const cJSON *it;
     int any = 0;
@@ -914,6 +1016,8 @@ int main(void)
         rc = profile_preprocessing();
     if (!rc && (!only || strstr(only, "bias")))
         rc = bias_decomposition();
+    if (!rc && (!only || strstr(only, "grade")))
+        rc = grade_sigma_table();
     if (!rc && (!only || strstr(only, "real")))
         rc = real_trips();
     printf("\nsynthetic runs where applying the named effects worsened the fitting RMSE: %ld\n",
@@ -926,6 +1030,11 @@ int main(void)
     }
     printf("pair runs with a false name (diagnostic pre-processing, jitter <= 0.3 m; "
            "reported, not bounded): %ld\n", pair_false);
+    if (n_final_moved > 0) {
+        printf("slow_doctor: FAILED: %ld reports name nothing but their final metrics differ "
+               "from the baseline\n", n_final_moved);
+        return 1;
+    }
     if (bounded_false > 0) {
         printf("slow_doctor: FAILED: %ld runs with a false name where the bound is 0 "
                "(one effect or none, diagnostic pre-processing, jitter <= 0.3 m)\n",
