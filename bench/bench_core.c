@@ -6,7 +6,8 @@
  *   floor_samples_per_s   a bare loop over the same arrays computing only the
  *                         road-load power: what memory and arithmetic allow
  *   sim_vs_floor          the ratio floor / sim (target <= 3)
- *   preprocess_samples_per_s, csv_parse_mb_per_s
+ *   preprocess_samples_per_s, preprocess_grade_84m_samples_per_s (grade
+ *                         over distance, slope_sigma_m 84 m), csv_parse_mb_per_s
  */
 #include <math.h>
 #include <stdio.h>
@@ -134,6 +135,20 @@ int main(void)
         t[r] = now_s() - t0;
     }
     printf("bench preprocess_samples_per_s %.0f samples/s\n", (double)raw.n / median(t, REPEATS));
+    /* the grade over distance (slope_sigma_m) at the doctor's 0.3 m-jitter sigma */
+    vehicle *vd = malloc(sizeof *vd);
+    if (!vd)
+        return 1;
+    *vd = *veh;
+    vd->preprocess.slope_sigma_m = 84.375;
+    for (int r = 0; r < REPEATS; r++) {
+        double t0 = now_s();
+        preprocess_run(&raw, vd, NULL, NULL, &ch, NULL);
+        t[r] = now_s() - t0;
+    }
+    free(vd);
+    printf("bench preprocess_grade_84m_samples_per_s %.0f samples/s\n",
+           (double)raw.n / median(t, REPEATS));
     trip_channels_free(&ch);
 
     if (tripio_write_csv(&raw, NULL, 0, mem_sink, &csv) != TW_OK)

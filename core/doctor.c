@@ -1049,7 +1049,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
                             d->t_alone);
         if (c->opt->preprocess == DOCTOR_PP_DIAGNOSTIC && len > 0 && (size_t)len < sizeof evidence)
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
-                            "; with grade sigma %g m instead of %g m: %.4g %s (t = %.1f)%s",
+                            "; with grade sigma %.0f m instead of %.0f m: %.4g %s (t = %.1f)%s",
                             c->alt_sigma, c->slope_sigma, d->alt_value, e->unit, d->alt_t,
                             d->fragile ? ": FRAGILE, the evidence depends on how the slope is "
                                          "estimated; not named"

@@ -183,19 +183,17 @@ static void slope_over_distance(const double *h, const double *dist, size_t n,
                 hi = k + 1;
             while (hi < b && x[hi] - x[k] <= reach)
                 hi++;
-            double sw = 0.0, sx = 0.0, sh = 0.0;
+            /* one pass, offsets from sample k (|u| <= 3 sigma: no cancellation) */
+            double sw = 0.0, sx = 0.0, sh = 0.0, suu = 0.0, suh = 0.0;
             for (size_t j = lo; j < hi; j++) {
-                double u = x[j] - x[k], w = exp(-u * u * inv2s2);
+                double u = x[j] - x[k], dhj = h[j] - h[k], w = exp(-u * u * inv2s2);
                 sw += w;
                 sx += w * u;
-                sh += w * (h[j] - h[k]);
+                sh += w * dhj;
+                suu += w * u * u;
+                suh += w * u * dhj;
             }
-            double mx = sx / sw, mh = sh / sw, sxx = 0.0, sxh = 0.0;
-            for (size_t j = lo; j < hi; j++) {
-                double u = x[j] - x[k], w = exp(-u * u * inv2s2);
-                sxx += w * (u - mx) * (u - mx);
-                sxh += w * (u - mx) * (h[j] - h[k] - mh);
-            }
+            double sxx = suu - sx * sx / sw, sxh = suh - sx * sh / sw;
             double grade = sxx > min_var * sw ? sxh / sxx : 0.0;
             dh[k] = grade * dist[k];
         }
