@@ -19,9 +19,8 @@
  *  3. pairs hidden together are both named, each within 15 % (five pairs);
  *     aux_power + aero_drag only partly (asserted as measured, no false
  *     name) - pairs are the doctor's weak spot (docs/doctor.md section 5);
- *  4. GPS jitter 0.3 m: never a false name; full recovery where the doctor
- *     can tell; where it cannot, it says so (fragile / ambiguous), which is
- *     asserted as measured;
+ *  4. GPS jitter 0.3 m: every effect is the only name, within 15 %, the gap
+ *     shrinking (grade over distance in the diagnostic view); two pairs;
  *  5. the profile's own pre-processing, nothing hidden: the payload bias of
  *     model.md section 4 shows up (the diagnostic default names nothing);
  *  6. unit checks with hand-derived values (noise-free aux power), apply,
@@ -361,9 +360,8 @@ END_TEST
  * each within 15 %. dc_resistance + headwind, payload + regen_limit,
  * aux_power + drivetrain_drag and dc_resistance + rotational_inertia hold on
  * every seed set of slow_doctor. rotational_inertia + rolling_resistance
- * (issue 5's example) holds here but NOT on seeds 101..106, where the doctor
- * reports rolling_resistance ambiguous and names payload (6.6 kg) - a false
- * name (docs/doctor.md, "Limitations"; slow_doctor prints it).
+ * (issue 5's example) holds here and on 4 of slow_doctor's 5 seed sets; on
+ * the fifth rolling_resistance is reported ambiguous (no false name).
  */
 START_TEST(test_pairs)
 {
@@ -379,6 +377,33 @@ START_TEST(test_pairs)
     cJSON *rep = diagnose(&ts, NULL, NULL);
     char what[128];
     snprintf(what, sizeof what, "pair %s + %s", h[0].id, h[1].id);
+    assert_named_exactly(rep, h, 2, what);
+    assert_gap_shrinks(rep, what);
+    cJSON_Delete(rep);
+    free_trips(&ts);
+}
+END_TEST
+
+/*
+ * Pairs under 0.3 m GPS jitter: dc_resistance + headwind and dc_resistance +
+ * rotational_inertia, both named within 15 % and the gap shrinking (5 of 5
+ * seed sets each in slow_doctor, which prints the other pairs).
+ */
+START_TEST(test_jitter_pairs)
+{
+    setup();
+    static const int pairs[][2] = {{1, 6}, {1, 2}};
+    const hidden h[2] = {effects[pairs[_i][0]], effects[pairs[_i][1]]};
+    setopts so;
+    setopts_default(&so);
+    so.jitter_m = 0.3;
+    hide(&so, h[0].param, h[0].value);
+    hide(&so, h[1].param, h[1].value);
+    tripset ts;
+    make_trips(&so, &ts);
+    cJSON *rep = diagnose(&ts, NULL, NULL);
+    char what[128];
+    snprintf(what, sizeof what, "jitter 0.3 m, pair %s + %s", h[0].id, h[1].id);
     assert_named_exactly(rep, h, 2, what);
     assert_gap_shrinks(rep, what);
     cJSON_Delete(rep);
@@ -856,6 +881,7 @@ static Suite *doctor_suite(void)
     TCase *tj = tcase_create("gps_jitter");
     tcase_set_timeout(tj, 30);
     tcase_add_loop_test(tj, test_jitter_single_effect, 0, N_EFFECTS);
+    tcase_add_loop_test(tj, test_jitter_pairs, 0, 2);
     suite_add_tcase(s, tj);
 
     TCase *tb = tcase_create("preprocessing");
