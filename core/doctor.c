@@ -1548,9 +1548,21 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         goto out_free;
     /* does the evidence survive other pre-processing? */
     if (res->n_steps > 0) {
-        double se_sel[KMAX], v_oth[KMAX], t_oth[KMAX], se_oth[KMAX], v_alt[KMAX], t_alt[KMAX],
-            se_alt[KMAX];
-        st = values_on(&c, sel, n, res, res->theta, NULL, NULL, se_sel, err);
+        double v_sel[KMAX], t_sel[KMAX], se_sel[KMAX], v_oth[KMAX], t_oth[KMAX], se_oth[KMAX],
+            v_alt[KMAX], t_alt[KMAX], se_alt[KMAX];
+        st = values_on(&c, sel, n, res, res->theta, v_sel, t_sel, se_sel, err);
+        if (!st) {
+            /* backward elimination and the exchange pass changed the set since
+             * select_effects computed the values and intervals: the final
+             * set's own, jointly */
+            for (int i = 0; i < res->n_steps; i++) {
+                dstep *d = &res->steps[i];
+                d->value = res->theta[d->effect] = v_sel[i];
+                d->t = t_sel[i];
+                d->ci_lo = v_sel[i] - 1.96 * se_sel[i];
+                d->ci_hi = v_sel[i] + 1.96 * se_sel[i];
+            }
+        }
         if (!st)
             st = values_on(&c, oth, n, res, res->theta, v_oth, t_oth, se_oth, err);
         if (!st && diag_sel)

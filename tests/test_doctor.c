@@ -140,6 +140,20 @@ static cJSON *diagnose(const tripset *ts, const doctor_options *opt, vehicle *ca
     tw_status st = doctor_run(&veh, ts->trip, ts->n, opt, &rep, cal, &err);
     ck_assert_msg(st == TW_OK, "doctor_run: %s (%s)", tw_strerror(st), err.message);
     ck_assert_ptr_nonnull(rep);
+    /* every step's 95 % interval is centred on its value (value +- 1.96 se) */
+    const cJSON *step;
+    cJSON_ArrayForEach(step, cJSON_GetObjectItemCaseSensitive(rep, "steps"))
+    {
+        const cJSON *v = cJSON_GetObjectItemCaseSensitive(step, "value");
+        const cJSON *ci = cJSON_GetObjectItemCaseSensitive(step, "ci95");
+        ck_assert(cJSON_IsNumber(v) && cJSON_GetArraySize(ci) == 2);
+        double lo = cJSON_GetArrayItem(ci, 0)->valuedouble;
+        double hi = cJSON_GetArrayItem(ci, 1)->valuedouble;
+        ck_assert_msg(lo < v->valuedouble && v->valuedouble < hi &&
+                          fabs(0.5 * (lo + hi) - v->valuedouble) <= 1e-9 * (hi - lo),
+                      "step interval [%g, %g] not centred on its value %g", lo, hi,
+                      v->valuedouble);
+    }
     return rep;
 }
 
