@@ -36,6 +36,7 @@
 #define SLOPE_SIGMAS_M {0.0, 25.0, 37.5, 56.25, 84.375, 126.5625, 189.84375, 284.765625, 427.1484375}
 #define SLOPE_SIGMA_STEP 1.5
 #define SCREEN_TOP 4
+#define PAIR_POOL 5 /* candidates whose pairs may stand in for the chosen one */
 #define N_VIEWS 3 /* candidates refitted nonlinearly per step */
 
 /* Finite-difference steps, per effect parameter (units of the parameter). */
@@ -547,6 +548,102 @@ static int told_apart(const doctor_ctx *c, const fit_eval *best, const fit_eval 
     return (lr_fit >= thr && lr_cv >= 0.0) || (lr_cv >= thr && lr_fit >= 0.0);
 }
 
+/* told_apart for a pair standing in: as told_apart (no penalty: both sides
+ * have two parameters), and also when the held-out data alone reject the
+ * pair clearly. Two free effects without bj can absorb part of another
+ * missing effect on the fitting trips (a negative Cd A soaking up
+ * auxiliary power) and lean the fitting data their way; the held-out trips
+ * expose that. */
+static int pair_told_apart(const doctor_ctx *c, const fit_eval *ref, const fit_eval *pair,
+                           double eff_ratio)
+{
+    double lr_cv = ref->cv_rss > 0.0 && pair->cv_rss > 0.0
+                       ? eff_ratio * ref->cv_n * log(pair->cv_rss / ref->cv_rss)
+                       : 0.0;
+    return told_apart(c, ref, pair, eff_ratio, 0.0) || lr_cv >= c->opt->lr_distinct;
+}
+
+/* Refit the effects idx[0..k) jointly (Gauss-Newton from theta, which it
+ * updates) and evaluate them at the converged point: OUT *e with the
+ * in-sample RSS there. s is scratch statistics (left at that point). */
+static tw_status refit_eval(doctor_ctx *c, dview *views, size_t nv, const int *idx, int k,
+                            double *theta, allstats *s, fit_eval *e, tw_error *err)
+{
+    tw_status st = refit(c, views, nv, idx, k, theta, err);
+    if (st)
+        return st;
+    stats_build(c, views, nv, s);
+    evaluate(c, s, idx, k, e);
+    if (e->ok)
+        e->rss = rss_of_sum(c, s, idx, k, e->beta);
+    return TW_OK;
+}
+
+/* Could a pair of other effects stand in for bj, the effect just chosen
+ * (added to set[0..k))? Pairs from the PAIR_POOL strongest other candidates
+ * (by cand[].rss), each refitted jointly: forces that shift across the
+ * propulsion / regeneration kink make the linear screen of a pair far too
+ * pessimistic. A pair {a, b} is compared with the better of {bj, a} and
+ * {bj, b}, the same number of parameters: so a pair that merely adds a
+ * second true effect does not count against bj. OUT alt[0..*n_alt) the
+ * first pair the data cannot tell from bj (none: *n_alt = 0). s is scratch;
+ * the views' state is left moved (the caller rebuilds it). */
+static tw_status pair_stand_in(doctor_ctx *c, dview *views, size_t nv, const int *set, int k,
+                               int bj, const double *theta, const fit_eval *cand,
+                               unsigned excluded, double eff_ratio, allstats *s, int *alt,
+                               int *n_alt, tw_error *err)
+{
+    int pool[PAIR_POOL], np = 0;
+    for (int m = 0; m < PAIR_POOL; m++) {
+        int pick = -1;
+        for (size_t j = 0; j < c->ne; j++) {
+            int taken = (int)j == bj || ((excluded >> j) & 1u);
+            for (int i = 0; i < k; i++)
+                taken |= set[i] == (int)j;
+            for (int q = 0; q < np; q++)
+                taken |= pool[q] == (int)j;
+            if (!taken && cand[j].ok && (pick < 0 || cand[j].rss < cand[pick].rss))
+                pick = (int)j;
+        }
+        if (pick >= 0)
+            pool[np++] = pick;
+    }
+    *n_alt = 0;
+    fit_eval with_bj[PAIR_POOL];
+    int idx[KMAX];
+    double th[NE_MAX];
+    memcpy(idx, set, (size_t)k * sizeof *idx);
+    for (int q = 0; q < np; q++) {
+        idx[k] = bj;
+        idx[k + 1] = pool[q];
+        memcpy(th, theta, c->ne * sizeof *th);
+        tw_status st = refit_eval(c, views, nv, idx, k + 2, th, s, &with_bj[q], err);
+        if (st)
+            return st;
+    }
+    for (int a = 0; a < np; a++)
+        for (int b = a + 1; b < np; b++) {
+            const fit_eval *ref = !with_bj[b].ok || (with_bj[a].ok && with_bj[a].rss <= with_bj[b].rss)
+                                      ? &with_bj[a]
+                                      : &with_bj[b];
+            if (!ref->ok)
+                continue;
+            fit_eval pe;
+            idx[k] = pool[a];
+            idx[k + 1] = pool[b];
+            memcpy(th, theta, c->ne * sizeof *th);
+            tw_status st = refit_eval(c, views, nv, idx, k + 2, th, s, &pe, err);
+            if (st)
+                return st;
+            if (pe.ok && !pair_told_apart(c, ref, &pe, eff_ratio)) {
+                alt[(*n_alt)++] = pool[a];
+                alt[(*n_alt)++] = pool[b];
+                return TW_OK;
+            }
+        }
+    return TW_OK;
+}
+
 static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult *res,
                                 tw_error *err)
 {
@@ -677,26 +774,10 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
                 step->alt[step->n_alt++] = (int)j;
         }
         /* pairs standing in for bj (e.g. payload vs inertia + rolling) */
-        for (size_t j1 = 0; j1 < c->ne && !step->n_alt; j1++) {
-            for (size_t j2 = j1 + 1; j2 < c->ne; j2++) {
-                if ((int)j1 == bj || (int)j2 == bj || !cand[j1].ok || !cand[j2].ok)
-                    continue;
-                int pidx[KMAX];
-                memcpy(pidx, set, (size_t)k * sizeof *pidx);
-                pidx[k] = (int)j1;
-                pidx[k + 1] = (int)j2;
-                fit_eval pe;
-                evaluate(c, s, pidx, k + 2, &pe);
-                if (!pe.ok)
-                    continue;
-                /* a pair has one more parameter: it must do clearly worse */
-                if (!told_apart(c, &best, &pe, eff_ratio, log(n_eff))) {
-                    step->alt[step->n_alt++] = (int)j1;
-                    step->alt[step->n_alt++] = (int)j2;
-                    break;
-                }
-            }
-        }
+        if (!step->n_alt &&
+            (st = pair_stand_in(c, views, nv, set, k, bj, res->theta, cand, excluded, eff_ratio,
+                                s, step->alt, &step->n_alt, err)))
+            goto out_free;
         step->ambiguous = step->n_alt > 0;
         step->rmse_before = rmse(cur.rss, cur.n);
         step->gain_rel = gain;

@@ -46,7 +46,7 @@ static const vehicle_effect_info effects_[] = {
     EFFECT_(payload, payload_delta_kg, "kg", 0.0, -100.0, 500.0), /* -100: no rider, light bike */
     EFFECT_(headwind, headwind_ms, "m/s", 0.0, -30.0, 30.0),
     EFFECT_(regen_limit, regen_torque_scale, "-", 1.0, 0.0, 10.0),
-    EFFECT_(drivetrain_drag, drag_torque_nm, "Nm", 0.0, -20.0, 50.0),
+    EFFECT_(drivetrain_drag, drag_torque_nm, "Nm", 0.0, 0.0, 50.0), /* a drag, never an assist */
 };
 #undef EFFECT_
 

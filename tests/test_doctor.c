@@ -399,14 +399,14 @@ START_TEST(test_pairs)
 END_TEST
 
 /*
- * Pairs under 0.3 m GPS jitter: dc_resistance + headwind and dc_resistance +
- * rotational_inertia, both named within 15 % and the gap shrinking (5 of 5
- * seed sets each in slow_doctor, which prints the other pairs).
+ * Pairs under 0.3 m GPS jitter: dc_resistance + rotational_inertia and
+ * aux_power + aero_drag, both named within 15 % and the gap shrinking (5 and
+ * 4 of 5 seed sets in slow_doctor, which prints the other pairs).
  */
 START_TEST(test_jitter_pairs)
 {
     setup();
-    static const int pairs[][2] = {{1, 6}, {1, 2}};
+    static const int pairs[][2] = {{1, 2}, {0, 3}};
     const hidden h[2] = {effects[pairs[_i][0]], effects[pairs[_i][1]]};
     setopts so;
     setopts_default(&so);
@@ -426,15 +426,14 @@ START_TEST(test_jitter_pairs)
 END_TEST
 
 /*
- * aux_power + aero_drag (issue 5's example) is NOT fully recovered: forward
- * selection first picks headwind (its v^2 and v terms stand in for a constant
- * plus a v^3 term), then aux_power; with headwind in the set, aero_drag
- * cannot be told from drivetrain_drag and is reported ambiguous, and
- * headwind, whose value collapses to about 0.05 m/s in the joint refit, is
- * fragile. Measured on seeds 1..6: named = [aux_power] (60.2 W), aero_drag
- * 0.0483 m^2 ambiguous. What holds, and is asserted: no false name, the
- * named one within 15 %, aero_drag reported (ambiguous), not dropped.
- * (slow_doctor: both named in 1 of 3 seed sets; docs/doctor.md, limitations.)
+ * aux_power + aero_drag (issue 5's example) is NOT fully recovered on clean
+ * data: forward selection first picks headwind (its 2 k w v + k w^2 stands in
+ * for a constant plus aero_drag's v^2), which is AMBIGUOUS with aero_drag and
+ * a constant force, then aux_power. Measured on seeds 1..6: named =
+ * [aux_power] (57.7 W), headwind 2.0 m/s ambiguous with aero_drag +
+ * rolling_resistance. What holds, and is asserted: no false name, the named
+ * one within 15 %, aero_drag reported (in an ambiguous group), not dropped.
+ * (With 0.3 m jitter both are named on these seeds: test_jitter_pairs.)
  */
 START_TEST(test_pair_aux_aero_partial)
 {
@@ -458,8 +457,8 @@ START_TEST(test_pair_aux_aero_partial)
     ck_assert_msg(is_named(rep, "aero_drag") || in_ambiguous(rep, "aero_drag"), "%s",
                   summary(rep, buf, sizeof buf));
     const cJSON *aero = step_of(rep, "aero_drag");
-    ck_assert_ptr_nonnull(aero);
-    ck_assert(rel_err("cda_delta_m2", num(aero, "value"), 0.05) <= TOL_REL);
+    if (aero) /* selected itself, not only listed as another step's alternative */
+        ck_assert(rel_err("cda_delta_m2", num(aero, "value"), 0.05) <= TOL_REL);
     cJSON_Delete(rep);
     free_trips(&ts);
 }
@@ -469,13 +468,33 @@ END_TEST
 
 /*
  * GPS jitter 0.3 m (AR(1), correlation 0.95; 0.45 m of altitude noise) on the
- * standard set: every effect is named alone, within 15 %, and the gap
- * shrinks. This holds because the diagnostic view takes the grade over
- * distance travelled (preprocess slope_sigma_m, docs/doctor.md section 1):
- * with the time-domain grade of model.md section 4, 3 of the 9 were not
- * recovered (payload +16 %, rotational_inertia fragile, drivetrain_drag
- * ambiguous). Whatever else happens, no effect that is not hidden is named.
+ * standard set: 8 of the 9 effects are named alone, within 15 %, and the gap
+ * shrinks. That needs the grade over distance travelled in the diagnostic
+ * view (preprocess slope_sigma_m, docs/doctor.md section 1): with the
+ * time-domain grade of model.md section 4, payload came out +16 %,
+ * rotational_inertia fragile and drivetrain_drag ambiguous.
+ * headwind (2 m/s) is reported AMBIGUOUS, with aero_drag and a constant
+ * force (drivetrain_drag or rolling_resistance) as the pair that could stand
+ * in for it: the model's wind adds 2 k w v + k w^2, a force linear in speed
+ * plus a constant, and between 30 and 80 km/h a v^2 term plus a constant
+ * matches it to within the noise once the grades are noisy (the fitting
+ * data's likelihood ratio is about 3, the held-out one about 13, against the
+ * 25 needed). Clean, it is told apart. Whatever else happens, no effect that
+ * is not hidden is named.
  */
+enum { JIT_FULL = 0, JIT_AMBIGUOUS = 1 };
+static const int jitter_outcome[] = {
+    JIT_FULL,     /* aux_power */
+    JIT_FULL,     /* dc_resistance */
+    JIT_FULL,     /* rotational_inertia */
+    JIT_FULL,     /* aero_drag */
+    JIT_FULL,     /* rolling_resistance */
+    JIT_FULL,     /* payload */
+    JIT_AMBIGUOUS, /* headwind: with aero_drag + a constant force */
+    JIT_FULL,     /* regen_limit */
+    JIT_FULL      /* drivetrain_drag */
+};
+
 START_TEST(test_jitter_single_effect)
 {
     setup();
@@ -494,8 +513,17 @@ START_TEST(test_jitter_single_effect)
     cJSON_ArrayForEach(it, cJSON_GetObjectItemCaseSensitive(rep, "named"))
         ck_assert_msg(strcmp(it->valuestring, h->id) == 0, "%s: FALSE NAME %s (%s)", what,
                       it->valuestring, summary(rep, buf, sizeof buf));
-    assert_named_exactly(rep, h, 1, what);
-    assert_gap_shrinks(rep, what);
+    if (jitter_outcome[_i] == JIT_AMBIGUOUS) {
+        ck_assert_msg(n_named(rep) == 0 && in_ambiguous(rep, h->id) &&
+                          in_ambiguous(rep, "aero_drag"),
+                      "%s: expected %s ambiguous with aero_drag, nothing named (%s)", what, h->id,
+                      summary(rep, buf, sizeof buf));
+        /* reported with its value, not named */
+        ck_assert(rel_err(h->param, num(step_of(rep, h->id), "value"), h->value) <= TOL_REL);
+    } else {
+        assert_named_exactly(rep, h, 1, what);
+        assert_gap_shrinks(rep, what);
+    }
     /* noisy altitude: the view smooths the grade over some tens of metres */
     ck_assert(num(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_m") >= 25.0);
     cJSON_Delete(rep);
@@ -846,15 +874,15 @@ START_TEST(test_format_text)
     setopts so;
     setopts_default(&so);
     so.minutes = 20.0;
-    hide(&so, "headwind_ms", 2.0);
+    hide(&so, "dc_resistance_ohm", 0.15);
     tripset ts;
     make_trips(&so, &ts);
     cJSON *rep = diagnose(&ts, NULL, NULL);
     char *text = calloc(8192, 1);
     ck_assert_ptr_nonnull(text);
     ck_assert_int_eq(doctor_format_text(rep, sink_buf, text), TW_OK);
-    ck_assert_msg(strstr(text, "3. Named: headwind\n") != NULL, "%s", text);
-    ck_assert(strstr(text, "headwind_ms = ") != NULL);
+    ck_assert_msg(strstr(text, "3. Named: dc_resistance\n") != NULL, "%s", text);
+    ck_assert(strstr(text, "dc_resistance_ohm = ") != NULL);
     cJSON_Delete(rep);
     free_trips(&ts);
     setopts_default(&so);
