@@ -768,9 +768,22 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
         step->effect = bj;
         const double eff_ratio = n_eff / best.n; /* n_eff per sample */
         for (size_t j = 0; j < c->ne; j++) {
-            if ((int)j == bj || !cand[j].ok)
+            if ((int)j == bj || !cand[j].ok || told_apart(c, &best, &cand[j], eff_ratio, 0.0))
                 continue;
-            if (!told_apart(c, &best, &cand[j], eff_ratio, 0.0))
+            /* j alone does about as well as bj alone: a substitute, unless
+             * the two together do clearly better than bj (then j explains
+             * another part of the residual - a second missing effect - and
+             * the next round may add it) */
+            int idx[KMAX];
+            double th[NE_MAX];
+            memcpy(idx, set, (size_t)k * sizeof *idx);
+            idx[k] = bj;
+            idx[k + 1] = (int)j;
+            memcpy(th, res->theta, c->ne * sizeof *th);
+            fit_eval both;
+            if ((st = refit_eval(c, views, nv, idx, k + 2, th, s, &both, err)))
+                goto out_free;
+            if (!(both.ok && told_apart(c, &both, &best, eff_ratio, 0.0)))
                 step->alt[step->n_alt++] = (int)j;
         }
         /* pairs standing in for bj (e.g. payload vs inertia + rolling) */
