@@ -644,6 +644,99 @@ static tw_status pair_stand_in(doctor_ctx *c, dview *views, size_t nv, const int
     return TW_OK;
 }
 
+/* The alternatives the data cannot tell from bj, just chosen (added to
+ * set[0..k) from theta, where bj is at its baseline; best is {set, bj}
+ * refitted, cand[j] each other candidate j in bj's place). Singles first: j
+ * is a substitute when it does about as well alone, unless bj and j
+ * together clearly beat bj (then j is a second missing effect, which a
+ * later round may add). Then pairs (pair_stand_in). OUT alt[0..*n_alt). */
+static tw_status find_alternatives(doctor_ctx *c, dview *views, size_t nv, const int *set, int k,
+                                   int bj, const double *theta, const fit_eval *best,
+                                   const fit_eval *cand, unsigned excluded, double eff_ratio,
+                                   allstats *s, int *alt, int *n_alt, tw_error *err)
+{
+    *n_alt = 0;
+    for (size_t j = 0; j < c->ne; j++) {
+        if ((int)j == bj || !cand[j].ok || told_apart(c, best, &cand[j], eff_ratio, 0.0))
+            continue;
+        int idx[KMAX];
+        double th[NE_MAX];
+        memcpy(idx, set, (size_t)k * sizeof *idx);
+        idx[k] = bj;
+        idx[k + 1] = (int)j;
+        memcpy(th, theta, c->ne * sizeof *th);
+        fit_eval both;
+        tw_status st = refit_eval(c, views, nv, idx, k + 2, th, s, &both, err);
+        if (st)
+            return st;
+        if (!(both.ok && told_apart(c, &both, best, eff_ratio, 0.0)))
+            alt[(*n_alt)++] = (int)j;
+    }
+    if (*n_alt)
+        return TW_OK;
+    return pair_stand_in(c, views, nv, set, k, bj, theta, cand, excluded, eff_ratio, s, alt, n_alt,
+                         err);
+}
+
+/* Ambiguity judged again at the end, with the other steps in the model: a
+ * step found ambiguous while a second missing effect was still in the
+ * residual may be told apart once that effect is fitted. Each ambiguous
+ * step and every candidate in its place are refitted with the other steps;
+ * the step stays ambiguous if find_alternatives still finds one. Only
+ * clears ambiguity, never adds it. */
+static tw_status recheck_ambiguous(doctor_ctx *c, dview *views, size_t nv, dresult *res,
+                                   const double *theta0, tw_error *err)
+{
+    allstats *s = malloc(sizeof *s);
+    if (!s)
+        return TW_ENOMEM;
+    tw_status st = TW_OK;
+    for (int i = 0; i < res->n_steps; i++) {
+        dstep *d = &res->steps[i];
+        if (!d->ambiguous)
+            continue;
+        int set[KMAX], k = 0, idx[KMAX];
+        for (int m = 0; m < res->n_steps; m++)
+            if (m != i)
+                set[k++] = res->steps[m].effect;
+        double base[NE_MAX], th[NE_MAX];
+        memcpy(base, res->theta, c->ne * sizeof *base);
+        base[d->effect] = theta0[d->effect];
+        fit_eval best, cand[NE_MAX];
+        memcpy(idx, set, (size_t)k * sizeof *idx);
+        idx[k] = d->effect;
+        memcpy(th, base, c->ne * sizeof *th);
+        if ((st = refit_eval(c, views, nv, idx, k + 1, th, s, &best, err)))
+            goto out_free;
+        if (!best.ok)
+            continue;
+        double eff_ratio = n_effective(c, views, nv, idx, k + 1, best.beta, NULL) / best.n;
+        for (size_t j = 0; j < c->ne; j++) {
+            cand[j].ok = 0;
+            int taken = (int)j == d->effect;
+            for (int m = 0; m < k; m++)
+                taken |= set[m] == (int)j;
+            if (taken)
+                continue;
+            idx[k] = (int)j;
+            memcpy(th, base, c->ne * sizeof *th);
+            if ((st = refit_eval(c, views, nv, idx, k + 1, th, s, &cand[j], err)))
+                goto out_free;
+        }
+        int alt[NE_MAX], n_alt = 0;
+        if ((st = find_alternatives(c, views, nv, set, k, d->effect, base, &best, cand, 0u,
+                                    eff_ratio, s, alt, &n_alt, err)))
+            goto out_free;
+        if (n_alt == 0) {
+            d->ambiguous = 0;
+            d->n_alt = 0;
+        }
+    }
+out_free:
+    free(s);
+    return st;
+}
+
 static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult *res,
                                 tw_error *err)
 {
@@ -767,29 +860,8 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
         memset(step, 0, sizeof *step);
         step->effect = bj;
         const double eff_ratio = n_eff / best.n; /* n_eff per sample */
-        for (size_t j = 0; j < c->ne; j++) {
-            if ((int)j == bj || !cand[j].ok || told_apart(c, &best, &cand[j], eff_ratio, 0.0))
-                continue;
-            /* j alone does about as well as bj alone: a substitute, unless
-             * the two together do clearly better than bj (then j explains
-             * another part of the residual - a second missing effect - and
-             * the next round may add it) */
-            int idx[KMAX];
-            double th[NE_MAX];
-            memcpy(idx, set, (size_t)k * sizeof *idx);
-            idx[k] = bj;
-            idx[k + 1] = (int)j;
-            memcpy(th, res->theta, c->ne * sizeof *th);
-            fit_eval both;
-            if ((st = refit_eval(c, views, nv, idx, k + 2, th, s, &both, err)))
-                goto out_free;
-            if (!(both.ok && told_apart(c, &both, &best, eff_ratio, 0.0)))
-                step->alt[step->n_alt++] = (int)j;
-        }
-        /* pairs standing in for bj (e.g. payload vs inertia + rolling) */
-        if (!step->n_alt &&
-            (st = pair_stand_in(c, views, nv, set, k, bj, res->theta, cand, excluded, eff_ratio,
-                                s, step->alt, &step->n_alt, err)))
+        if ((st = find_alternatives(c, views, nv, set, k, bj, res->theta, &best, cand, excluded,
+                                    eff_ratio, s, step->alt, &step->n_alt, err)))
             goto out_free;
         step->ambiguous = step->n_alt > 0;
         step->rmse_before = rmse(cur.rss, cur.n);
@@ -1638,6 +1710,8 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
         res->n_steps--;
     }
     st = exchange_steps(&c, sel, n, res, theta0, err);
+    if (!st)
+        st = recheck_ambiguous(&c, sel, n, res, theta0, err);
     if (st)
         goto out_free;
     /* does the evidence survive other pre-processing? */
