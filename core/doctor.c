@@ -810,15 +810,11 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
             memcpy(th, res->theta, c->ne * sizeof *th);
             memcpy(idx, set, (size_t)k * sizeof *idx);
             idx[k] = j;
-            st = refit(c, views, nv, idx, k + 1, th, err);
-            if (st)
+            /* in-sample RSS at the converged point (beta ~ 0 there) */
+            if ((st = refit_eval(c, views, nv, idx, k + 1, th, s, &nl[j], err)))
                 goto out_free;
-            stats_build(c, views, nv, s);
-            evaluate(c, s, idx, k + 1, &nl[j]);
             if (!nl[j].ok)
                 continue;
-            /* in-sample RSS at the converged point (beta ~ 0 there) */
-            nl[j].rss = rss_of_sum(c, s, idx, k + 1, nl[j].beta);
             if (bj < 0 || nl[j].rss < nl[bj].rss) {
                 bj = j;
                 memcpy(best_theta, th, c->ne * sizeof *th);
@@ -1504,14 +1500,11 @@ static tw_status exchange_steps(doctor_ctx *c, dview *views, size_t nv, dresult 
                 double th[NE_MAX];
                 memcpy(th, res->theta, c->ne * sizeof *th);
                 th[set[i]] = theta0[set[i]];
-                if ((st = refit(c, views, nv, idx, k, th, err)))
-                    goto out_free;
-                stats_build(c, views, nv, s);
                 fit_eval ne_;
-                evaluate(c, s, idx, k, &ne_);
+                if ((st = refit_eval(c, views, nv, idx, k, th, s, &ne_, err)))
+                    goto out_free;
                 if (!ne_.ok)
                     continue;
-                ne_.rss = rss_of_sum(c, s, idx, k, ne_.beta);
                 if (told_apart(c, &ne_, &cur, n_eff / cur.n, 0.0)) {
                     /* clearly better: j takes the step's place */
                     memcpy(res->theta, th, c->ne * sizeof *th);
