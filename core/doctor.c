@@ -482,7 +482,58 @@ typedef struct dstep {
     int weak_alone;              /* 1: not significant without the un-named effects, or
                                     applying the named ones alone does not shrink the gap */
     double t_alone;              /* t of the named effects fitted without the others */
+    int implausible;             /* 1: a size this vehicle cannot have (plausible_limit) */
+    double limit;                /* the plausible limit it exceeds, in the effect's unit */
 } dstep;
+
+/* Named: selected and neither ambiguous, fragile, weak alone nor implausible. */
+static int step_named(const dstep *d)
+{
+    return !d->ambiguous && !d->fragile && !d->weak_alone && !d->implausible;
+}
+
+/* The largest departure of an effect this vehicle can plausibly have, in the
+ * effect's unit (|value - baseline| above it is implausible; regen_limit:
+ * the scale outside [1/limit, limit]). Tighter than the hard bounds of
+ * vehicle_effect_infos, and relative to the vehicle where a size is: half
+ * its mass as payload, a quarter as rotating mass, Crr doubled or gone,
+ * Cd A +-50 %, 500 W of accessories, 1 ohm, an 8 m/s mean wind against the
+ * travel direction, 5 Nm of drag at the motor, regen 3x off. A fit beyond
+ * it is the residual of something outside model.md section 6 (most often
+ * efficiency maps that are wrong for the vehicle) loading a section 6
+ * signature: reported, not named. OUT *why: what the limit is. */
+static double plausible_limit(const vehicle *v, const char *param, const char **why)
+{
+    double mass = v->curb_mass_kg + v->payload_kg;
+    if (strcmp(param, "payload_delta_kg") == 0)
+        return *why = "half the vehicle with its rider", 0.5 * mass;
+    if (strcmp(param, "inertial_mass_kg") == 0)
+        return *why = "a quarter of the vehicle with its rider", 0.25 * mass;
+    if (strcmp(param, "crr_delta") == 0)
+        return *why = "the profile's rolling resistance itself", v->rolling_resistance;
+    if (strcmp(param, "cda_delta_m2") == 0)
+        return *why = "half the profile's Cd A", 0.5 * v->drag_coefficient * v->frontal_area_m2;
+    if (strcmp(param, "aux_power_delta_w") == 0)
+        return *why = "500 W of accessories", 500.0;
+    if (strcmp(param, "dc_resistance_ohm") == 0)
+        return *why = "1 ohm", 1.0;
+    if (strcmp(param, "headwind_ms") == 0)
+        return *why = "an 8 m/s mean wind", 8.0;
+    if (strcmp(param, "drag_torque_nm") == 0)
+        return *why = "5 Nm at the motor", 5.0;
+    if (strcmp(param, "regen_torque_scale") == 0)
+        return *why = "a regen limit 3 times off", 3.0;
+    return *why = "", INFINITY;
+}
+
+static int is_implausible(const vehicle *v, const vehicle_effect_info *e, double value,
+                          double *limit, const char **why)
+{
+    *limit = plausible_limit(v, e->parameter, why);
+    if (strcmp(e->parameter, "regen_torque_scale") == 0)
+        return !(value >= 1.0 / *limit && value <= *limit);
+    return !(fabs(value - e->baseline) <= *limit);
+}
 
 typedef struct dresult {
     dstep steps[NE_MAX];
@@ -1216,6 +1267,15 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
                             d->fragile ? ": FRAGILE, the evidence depends on how the slope is "
                                          "estimated; not named"
                                        : ": stable");
+        if (d->implausible && len > 0 && (size_t)len < sizeof evidence) {
+            const char *why;
+            plausible_limit(c->veh, e->parameter, &why);
+            len += snprintf(evidence + len, sizeof evidence - (size_t)len,
+                            "; IMPLAUSIBLE for this vehicle (beyond %s, %.4g %s): more likely "
+                            "something outside the candidates, such as efficiency maps that do "
+                            "not fit the vehicle; not named",
+                            why, d->limit, e->unit);
+        }
         if (d->ambiguous && len > 0 && (size_t)len < sizeof evidence) {
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
                             "; the data cannot tell it from:");
@@ -1241,6 +1301,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
             !cJSON_AddBoolToObject(o, "ambiguous", d->ambiguous) ||
             !cJSON_AddBoolToObject(o, "fragile", d->fragile) ||
             !cJSON_AddBoolToObject(o, "weak_alone", d->weak_alone) ||
+            !cJSON_AddBoolToObject(o, "implausible", d->implausible) ||
             !cJSON_AddStringToObject(o, "evidence", evidence)) {
             st = TW_ENOMEM;
             goto out_free;
@@ -1268,7 +1329,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
                 st = TW_ENOMEM;
                 goto out_free;
             }
-        } else if (d->fragile || d->weak_alone) {
+        } else if (!step_named(d)) {
             /* reported in steps, not named */
         } else if (!cJSON_AddItemToArray(named, cJSON_CreateString(e->id)) ||
                    !cJSON_AddNumberToObject(pe, e->parameter, d->value)) {
@@ -1297,7 +1358,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
     unsigned named_mask = 0;
     memcpy(theta_named, theta0, c->ne * sizeof *theta_named);
     for (int i = 0; i < r->n_steps; i++)
-        if (!r->steps[i].ambiguous && !r->steps[i].fragile && !r->steps[i].weak_alone) {
+        if (step_named(&r->steps[i])) {
             theta_named[r->steps[i].effect] = r->steps[i].value;
             named_set[kn++] = r->steps[i].effect;
             named_mask |= 1u << r->steps[i].effect;
@@ -1748,14 +1809,21 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
                            fabs(d->alt_value - d->value) <= tol);
         }
     }
-    /* the named effects alone (ambiguous and fragile ones at baseline): their
-     * values are what apply would set, and each must still be significant */
+    /* sizes this vehicle cannot have are not named (plausible_limit) */
+    for (int i = 0; i < res->n_steps; i++) {
+        dstep *d = &res->steps[i];
+        const char *why;
+        d->implausible = is_implausible(veh, &c.fx[d->effect], d->value, &d->limit, &why);
+    }
+    /* the named effects alone (ambiguous, fragile and implausible ones at
+     * baseline): their values are what apply would set, and each must still
+     * be significant */
     {
         dresult *named = res_other; /* reused as scratch */
         memset(named, 0, sizeof *named);
         int map[KMAX];
         for (int i = 0; i < res->n_steps; i++)
-            if (!res->steps[i].ambiguous && !res->steps[i].fragile) {
+            if (!res->steps[i].ambiguous && !res->steps[i].fragile && !res->steps[i].implausible) {
                 map[named->n_steps] = i;
                 named->steps[named->n_steps++] = res->steps[i];
             }
@@ -1820,7 +1888,7 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     if (calibrated) {
         *calibrated = *veh;
         for (int i = 0; i < res->n_steps; i++)
-            if (!res->steps[i].ambiguous && !res->steps[i].fragile && !res->steps[i].weak_alone)
+            if (step_named(&res->steps[i]))
                 *theta_ptr(calibrated, &c.fx[res->steps[i].effect]) = res->steps[i].value;
     }
     *report_out = report;
@@ -1903,6 +1971,7 @@ tw_status doctor_format_text(const cJSON *r, int (*sink)(void *, const char *, s
         const cJSON *amb = cJSON_GetObjectItemCaseSensitive(w, "ambiguous");
         const cJSON *frag = cJSON_GetObjectItemCaseSensitive(w, "fragile");
         const cJSON *weak = cJSON_GetObjectItemCaseSensitive(w, "weak_alone");
+        const cJSON *impl = cJSON_GetObjectItemCaseSensitive(w, "implausible");
         bad |= sinkf(sink, ctx, "   %s %s = %.4g %s, 95 %% [%.4g, %.4g]%s\n      %s\n",
                      cJSON_GetObjectItemCaseSensitive(w, "effect")->valuestring,
                      cJSON_GetObjectItemCaseSensitive(w, "parameter")->valuestring,
@@ -1911,6 +1980,7 @@ tw_status doctor_format_text(const cJSON *r, int (*sink)(void *, const char *, s
                      cJSON_IsTrue(amb)    ? "  (AMBIGUOUS: not named)"
                      : cJSON_IsTrue(frag) ? "  (FRAGILE: not named)"
                      : cJSON_IsTrue(weak) ? "  (NOT SIGNIFICANT ALONE: not named)"
+                     : cJSON_IsTrue(impl) ? "  (IMPLAUSIBLE: not named)"
                                           : "",
                      cJSON_GetObjectItemCaseSensitive(w, "evidence")->valuestring);
         any = 1;

@@ -648,6 +648,36 @@ START_TEST(test_noise_free_aux_hand_derived)
 }
 END_TEST
 
+/*
+ * A size the vehicle cannot plausibly have is reported, not named: 130 kg of
+ * hidden payload on the Roam Air is beyond half the vehicle with its rider,
+ * 0.5 x (153 + 85) = 119 kg (docs/doctor.md section 1, step 6c). The fit
+ * still finds it (within 15 %) and says why it is not named.
+ */
+START_TEST(test_implausible_size)
+{
+    setup();
+    setopts so;
+    setopts_default(&so);
+    so.minutes = 20.0;
+    hide(&so, "payload_delta_kg", 130.0);
+    tripset ts;
+    make_trips(&so, &ts);
+    cJSON *rep = diagnose(&ts, NULL, NULL);
+    char buf[512];
+    ck_assert_msg(n_named(rep) == 0, "%s", summary(rep, buf, sizeof buf));
+    const cJSON *st = step_of(rep, "payload");
+    ck_assert_ptr_nonnull(st);
+    ck_assert(flag(st, "implausible"));
+    ck_assert(rel_err("payload_delta_kg", num(st, "value"), 130.0) <= TOL_REL);
+    const cJSON *ev = cJSON_GetObjectItemCaseSensitive(st, "evidence");
+    ck_assert(cJSON_IsString(ev) && strstr(ev->valuestring, "IMPLAUSIBLE") &&
+              strstr(ev->valuestring, "119 kg"));
+    cJSON_Delete(rep);
+    free_trips(&ts);
+}
+END_TEST
+
 /* No effect: the message, an empty profile_effects, and nothing to apply. */
 START_TEST(test_no_effect_report)
 {
@@ -935,6 +965,7 @@ static Suite *doctor_suite(void)
     tcase_set_timeout(tu, 30);
     tcase_add_test(tu, test_noise_free_aux_hand_derived);
     tcase_add_test(tu, test_no_effect_report);
+    tcase_add_test(tu, test_implausible_size);
     tcase_add_test(tu, test_apply);
     tcase_add_test(tu, test_apply_and_resimulate);
     tcase_add_test(tu, test_automatic_splits);
