@@ -141,12 +141,12 @@ static void steps_text(const cJSON *rep, char *buf, size_t size)
     cJSON_ArrayForEach(s, cJSON_GetObjectItemCaseSensitive(rep, "steps"))
     {
         const cJSON *e = cJSON_GetObjectItemCaseSensitive(s, "effect");
-        int w = snprintf(buf + len, size - len, "%s%s=%.4g%s%s", len ? " " : "",
+#define FLAG_(key, mark) (cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(s, key)) ? mark : "")
+        int w = snprintf(buf + len, size - len, "%s%s=%.4g%s%s%s%s", len ? " " : "",
                          cJSON_IsString(e) ? e->valuestring : "?", jnum(s, "value"),
-                         cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(s, "ambiguous")) ? "(A)"
-                                                                                           : "",
-                         cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(s, "fragile")) ? "(F)"
-                                                                                         : "");
+                         FLAG_("ambiguous", "(A)"), FLAG_("fragile", "(F)"),
+                         FLAG_("weak_alone", "(W)"), FLAG_("implausible", "(I)"));
+#undef FLAG_
         if (w < 0 || (size_t)w >= size - len)
             break;
         len += (size_t)w;
