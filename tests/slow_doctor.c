@@ -32,6 +32,7 @@
 #include <time.h>
 
 #include "doctor.h"
+#include "drivemap.h"
 #include "pipeline.h"
 #include "synth.h"
 #include "tripio.h"
@@ -678,15 +679,15 @@ static char *read_text(const char *path, size_t *len)
     return b;
 }
 
-/* Split line (modified in place) on ',' into at most max fields; returns the
+/* Split line (modified in place) on sep into at most max fields; returns the
  * count. */
-static int split(char *line, char **f, int max)
+static int split(char *line, char sep, char **f, int max)
 {
     int n = 0;
     char *p = line;
     while (n < max) {
         f[n++] = p;
-        char *c = strchr(p, ',');
+        char *c = strchr(p, sep);
         if (!c)
             break;
         *c = '\0';
@@ -742,7 +743,7 @@ static int load_euc(const char *path, double rpm_per_kmh, trip_raw *r)
             if (nl > line && nl[-1] == '\r')
                 nl[-1] = '\0';
         }
-        int nf = split(line, f, 64);
+        int nf = split(line, ',', f, 64);
         if (header) {
             for (int c = 0; c < 7; c++)
                 if ((idx[c] = col_index(f, nf, names[c])) < 0)
@@ -818,12 +819,12 @@ static double meta_rider_kg(const char *path)
     if (nl) {
         *nl = '\0';
         char *h[32], *f[32];
-        int nh = split(text, h, 32);
+        int nh = split(text, ',', h, 32);
         char *vals = nl + 1;
         char *nl2 = strchr(vals, '\n');
         if (nl2)
             *nl2 = '\0';
-        int nf = split(vals, f, 32);
+        int nf = split(vals, ',', f, 32);
         v = cell(f, nf, col_index(h, nh, "rider_weight"));
     }
     free(text);
@@ -993,6 +994,261 @@ static int real_trips(void)
     return 0;
 }
 
+/* ---- 6. real trips: BMW i3, TUM "Battery and Heating Data in Real Driving
+ * Cycles" (../shared/data/bmw_i3, skipped when absent) ------------------------- */
+
+#define I3_DIR "../shared/data/bmw_i3/"
+#define I3_RADIUS_M 0.35   /* tyre rolling radius (SOURCES.md) */
+#define I3_RATIO 9.665     /* single reduction */
+
+/* A trip of the dataset as a trip_raw: Time [s] -> time, Velocity [km/h] ->
+ * motor_rpm (wheel speed through the reduction, so the doctor's diagnostic
+ * view keeps speed unsmoothed), Elevation [m] -> altitude, Battery Voltage,
+ * Battery Current with the sign turned (the log's negative is discharge).
+ * drive_only: the logged heater and air-conditioning power (Heating Power
+ * CAN, AirCon Power, kW) is taken out of the current, leaving the drive and
+ * the base load. OUT *aux_w: their mean over the log, W. 10 Hz, ';',
+ * Latin-1; columns found by name. Returns 0, or -1 (absent, malformed). */
+static int load_i3(const char *path, int drive_only, trip_raw *r, double *aux_w)
+{
+    size_t len;
+    char *text = read_text(path, &len);
+    if (!text)
+        return -1;
+    trip_raw_init(r);
+    static const trip_channel chans[] = {TRIP_CH_TIME, TRIP_CH_RPM, TRIP_CH_ALT, TRIP_CH_VOLT,
+                                         TRIP_CH_CURR};
+    static const char *const names[] = {"Time [s]", "Velocity [km/h]", "Elevation [m]",
+                                        "Battery Voltage [V]", "Battery Current [A]",
+                                        "Heating Power CAN [kW]", "AirCon Power [kW]"};
+    enum { NCOL = sizeof names / sizeof names[0] };
+    int idx[NCOL];
+    for (size_t c = 0; c < sizeof chans / sizeof chans[0]; c++)
+        if (trip_raw_add_channel(r, chans[c]) != TW_OK)
+            goto fail;
+    const double rpm_per_kmh = I3_RATIO / (3.6 * I3_RADIUS_M) * 30.0 / M_PI;
+    double aux_sum = 0.0;
+    char *line = text, *f[64];
+    int header = 1;
+    while (line && *line) {
+        char *nl = strchr(line, '\n');
+        if (nl) {
+            *nl = '\0';
+            if (nl > line && nl[-1] == '\r')
+                nl[-1] = '\0';
+        }
+        int nf = split(line, ';', f, 64);
+        if (header) {
+            for (int c = 0; c < NCOL; c++)
+                if ((idx[c] = col_index(f, nf, names[c])) < 0)
+                    goto fail;
+            header = 0;
+        } else if (nf > 1) {
+            double x[NCOL];
+            for (int c = 0; c < NCOL; c++)
+                x[c] = cell(f, nf, idx[c]);
+            if (!isfinite(x[0]) || trip_raw_reserve(r, r->n + 1) != TW_OK)
+                goto fail;
+            double aux = 1000.0 * ((isfinite(x[5]) ? x[5] : 0.0) + (isfinite(x[6]) ? x[6] : 0.0));
+            aux_sum += aux;
+            r->ch[TRIP_CH_TIME][r->n] = x[0];
+            r->ch[TRIP_CH_RPM][r->n] = x[1] * rpm_per_kmh;
+            r->ch[TRIP_CH_ALT][r->n] = x[2];
+            r->ch[TRIP_CH_VOLT][r->n] = x[3];
+            r->ch[TRIP_CH_CURR][r->n] = -x[4] - (drive_only && x[3] > 0.0 ? aux / x[3] : 0.0);
+            r->n++;
+        }
+        line = nl ? nl + 1 : NULL;
+    }
+    free(text);
+    *aux_w = r->n ? aux_sum / (double)r->n : NAN;
+    return r->n >= 2 ? 0 : -1;
+fail:
+    free(text);
+    trip_raw_free(r);
+    return -1;
+}
+
+/* The i3 as a profile (SOURCES.md: manufacturer figures). Assumed: a 80 kg
+ * driver, Crr 0.008, air 1.17 kg/m^3 (Munich, 520 m), reduction efficiency
+ * 0.97, regen limit 87 Nm (the logs' lowest motor torque) with a 50 kW
+ * ceiling above 5500 rpm. Measured: the base load, 580 W (the median
+ * standstill power of the winter logs once heater and air-conditioning are
+ * taken out). The maps: none published; the drive map comes from the logs
+ * (drivemap_estimate). Pre-processing: below. */
+static void i3_vehicle(vehicle *v)
+{
+    vehicle_default(v);
+    snprintf(v->id, sizeof v->id, "bmw-i3");
+    snprintf(v->name, sizeof v->name, "BMW i3 60 Ah");
+    v->curb_mass_kg = 1195.0;
+    v->payload_kg = 80.0;
+    v->frontal_area_m2 = 2.38;
+    v->drag_coefficient = 0.29;
+    v->rolling_resistance = 0.008;
+    v->air_density = 1.17;
+    v->wheel_radius_m = I3_RADIUS_M;
+    v->sprocket_ratio = I3_RATIO;
+    v->chain_efficiency = 0.97;
+    v->aux_power_w = 580.0;
+    v->regen_max_torque_nm = 87.0;
+    v->regen_base_speed_rpm = 5500.0;
+    v->nominal_voltage_v = 360.0;
+    /* the CAN wheel speed is clean (10 Hz averaged to 1 Hz) and the driver
+     * modulates the pedal within seconds: smoothing it would invent
+     * residuals; the elevation is logged in whole metres: grade over 100 m of
+     * road (docs/model.md section 4, step 6b) */
+    v->preprocess.speed_sigma_s = 0.0;
+    v->preprocess.distance_sigma_s = 0.0;
+    v->preprocess.slope_sigma_m = 100.0;
+}
+
+static int i3_trips(void)
+{
+    /* the drive map is estimated on the first seven (odd positions of the
+     * list), the doctor runs on the other seven, which the map never saw */
+    static const char *const logs[] = {"TripA01", "TripA03", "TripA04", "TripA13", "TripA17",
+                                       "TripA24", "TripB02", "TripB11", "TripB13", "TripB16",
+                                       "TripB18", "TripB21", "TripB26", "TripB32"};
+    enum { NL = sizeof logs / sizeof logs[0] };
+    printf("\n## Real trips: BMW i3 (%s)\n\n", I3_DIR);
+    FILE *probe = fopen(I3_DIR "TripA01.csv", "r");
+    if (!probe) {
+        printf("skipped: %s is absent\n", I3_DIR);
+        return 0;
+    }
+    fclose(probe);
+    int rc = -1;
+    vehicle *v = malloc(sizeof *v), *vm = malloc(sizeof *vm);
+    trip_raw *drive = calloc(NL, sizeof *drive), *raw = calloc(NL, sizeof *raw);
+    pipeline_result *pr = calloc(NL, sizeof *pr);
+    double aux[NL];
+    int ok[NL] = {0};
+    drivemap_result *dm = NULL;
+    if (!v || !vm || !drive || !raw || !pr)
+        goto out_free;
+    i3_vehicle(v);
+    tw_error err;
+    if (vehicle_validate(v, &err) != TW_OK) {
+        printf("the i3 profile is invalid (%s): skipped\n", err.message);
+        rc = 0;
+        goto out_free;
+    }
+    for (int i = 0; i < NL; i++) {
+        char path[256];
+        snprintf(path, sizeof path, I3_DIR "%s.csv", logs[i]);
+        double a2;
+        pipeline_result_init(&pr[i]);
+        ok[i] = load_i3(path, 1, &drive[i], &aux[i]) == 0 && load_i3(path, 0, &raw[i], &a2) == 0;
+        if (!ok[i])
+            printf("%s: absent or unreadable: skipped\n", path);
+    }
+    /* 1. the drive map from the drive-only power of the fitting half */
+    drivemap_trip fit[NL];
+    int n_fit = 0;
+    for (int i = 0; i < NL; i += 2) {
+        if (!ok[i])
+            continue;
+        if (pipeline_run(&drive[i], v, NAN, &pr[i], &err) != TW_OK) {
+            printf("%s: %s: skipped\n", logs[i], err.message);
+            continue;
+        }
+        fit[n_fit].res = &pr[i];
+        fit[n_fit++].payload_kg = NAN;
+    }
+    drivemap_options mo;
+    drivemap_options_default(&mo);
+    mo.torque_step_nm = 10.0;
+    mo.speed_step_rpm = 500.0;
+    if (drivemap_estimate(v, fit, (size_t)n_fit, NULL, 0, &mo, &dm, &err) != TW_OK ||
+        drivemap_apply(v, dm, vm, &err) != TW_OK) {
+        printf("drive map estimate failed (%s): skipped\n", err.message);
+        rc = 0;
+        goto out_free;
+    }
+    printf("Profile: 1195 kg + 80 kg driver, Cd 0.29 x 2.38 m^2, Crr 0.008 (assumed), r 0.35 m, "
+           "reduction 9.665, regen 87 Nm, base load 580 W (measured at standstill). Drive map "
+           "estimated (tripwatt drive-map) on the drive-only power of %d logs (heater and "
+           "air-conditioning taken out): %d traction and %d regeneration seconds used; fitting-trip energy error %+.2f %%.\n\n",
+           n_fit, (int)dm->counts.used_traction, (int)dm->counts.used_regen,
+           dm->fit_validation.energy_error_pct);
+    printf("The pipeline with that map, battery power as logged (M: the map was estimated on "
+           "it):\n\n");
+    for (int i = 0; i < NL; i++) {
+        pipeline_result q;
+        pipeline_result_init(&q);
+        if (ok[i] && pipeline_run(&raw[i], vm, NAN, &q, &err) == TW_OK)
+            printf("- %s%s: %.1f min, %.2f km, heater + A/C %.0f W, measured %.1f Wh/km, simulated "
+                   "%.1f Wh/km, RMSE %.0f W, r %.2f\n",
+                   logs[i], i % 2 ? "" : " (M)", (double)q.ch.n / 60.0, q.metrics.distance_km,
+                   aux[i], q.metrics.meas_wh_per_km, q.metrics.sim_wh_per_km, q.metrics.rmse_w,
+                   q.metrics.r);
+        pipeline_result_free(&q);
+    }
+    printf("\n");
+    printf("The doctor on each of the other logs alone (three blocks), once on the drive-only "
+           "power (nothing should be missing) and once on the battery power as logged (the "
+           "heater and air-conditioning are a hidden auxiliary load; their logged mean is the "
+           "truth):\n\n");
+    printf("| log | min | logged heater + A/C W | power | named | aux_power_delta_w | steps | "
+           "RMSE W before -> after | Wh/km error before -> after |\n"
+           "|---|---|---|---|---|---|---|---|---|\n");
+    for (int i = 1; i < NL; i += 2) {
+        if (!ok[i])
+            continue;
+        for (int as_logged = 0; as_logged < 2; as_logged++) {
+            doctor_trip t = {.id = logs[i], .raw = as_logged ? &raw[i] : &drive[i],
+                             .payload_kg = NAN, .holdout = 0};
+            cJSON *rep = NULL;
+            tw_error_clear(&err);
+            if (doctor_run(vm, &t, 1, NULL, &rep, NULL, &err) != TW_OK) {
+                printf("| %s | | | %s | error: %s | | | | |\n", logs[i],
+                       as_logged ? "as logged" : "drive only", err.message);
+                continue;
+            }
+            check_final(rep);
+            char steps[400], named[200] = "";
+            steps_text(rep, steps, sizeof steps);
+            size_t len = 0;
+            const cJSON *it;
+            cJSON_ArrayForEach(it, cJSON_GetObjectItemCaseSensitive(rep, "named"))
+            {
+                int w = snprintf(named + len, sizeof named - len, "%s%s", len ? ", " : "",
+                                 it->valuestring);
+                if (w > 0 && (size_t)w < sizeof named - len)
+                    len += (size_t)w;
+            }
+            const cJSON *pe = cJSON_GetObjectItemCaseSensitive(rep, "profile_effects");
+            const cJSON *ax = cJSON_GetObjectItemCaseSensitive(pe, "aux_power_delta_w");
+            char axs[32] = "-";
+            if (cJSON_IsNumber(ax))
+                snprintf(axs, sizeof axs, "%.0f", ax->valuedouble);
+            printf("| %s | %.0f | %.0f | %s | %s | %s | %s | %.0f -> %.0f | %+.1f -> %+.1f |\n",
+                   logs[i], raw[i].n > 1 ? raw[i].ch[TRIP_CH_TIME][raw[i].n - 1] / 60.0 : 0.0, aux[i],
+                   as_logged ? "as logged" : "drive only", len ? named : "none", axs,
+                   steps[0] ? steps : "-", blk(rep, "baseline", "rmse_w"),
+                   blk(rep, "final", "rmse_w"), blk(rep, "baseline", "wh_per_km_error_pct"),
+                   blk(rep, "final", "wh_per_km_error_pct"));
+            fflush(stdout);
+            cJSON_Delete(rep);
+        }
+    }
+    rc = 0;
+out_free:
+    drivemap_result_free(dm);
+    for (int i = 0; i < NL && raw && drive && pr; i++) {
+        trip_raw_free(&raw[i]);
+        trip_raw_free(&drive[i]);
+        pipeline_result_free(&pr[i]);
+    }
+    free(raw);
+    free(drive);
+    free(pr);
+    free(v);
+    free(vm);
+    return rc;
+}
+
 int main(void)
 {
     const char *s = getenv("TW_SLOW_SEEDS");
@@ -1020,6 +1276,8 @@ int main(void)
         rc = grade_sigma_table();
     if (!rc && (!only || strstr(only, "real")))
         rc = real_trips();
+    if (!rc && (!only || strstr(only, "i3")))
+        rc = i3_trips();
     printf("\nsynthetic runs where applying the named effects worsened the fitting RMSE: %ld\n",
            n_worse);
     printf("\n%ld doctor runs, %.2f s in doctor_run (%.3f s each), %.1f s in all\n", n_runs,
