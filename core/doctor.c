@@ -571,8 +571,8 @@ static tw_status refit(doctor_ctx *c, dview *views, size_t nv, const int *set, i
         for (int i = 0; i < k; i++) {
             const vehicle_effect_info *e = &c->fx[set[i]];
             double nv_ = theta[set[i]] + beta[i];
-            if (nv_ < e->min)
-                nv_ = e->min;
+            if (nv_ < e->fit_min)
+                nv_ = e->fit_min;
             if (nv_ > e->max)
                 nv_ = e->max;
             change += fabs(nv_ - theta[set[i]]) / fabs(fd_step(e->parameter));
@@ -625,8 +625,34 @@ static tw_status refit_eval(doctor_ctx *c, dview *views, size_t nv, const int *i
         return st;
     stats_build(c, views, nv, s);
     evaluate(c, s, idx, k, e);
-    if (e->ok)
-        e->rss = rss_of_sum(c, s, idx, k, e->beta);
+    if (!e->ok)
+        return TW_OK;
+    /* refit stops at a bound; a linear step past it would score a value the
+     * fit may not take: hold those effects at the bound and solve the rest */
+    int keep[KMAX], pos[KMAX], nk = 0;
+    for (int i = 0; i < k; i++) {
+        const vehicle_effect_info *fx = &c->fx[idx[i]];
+        double x = theta[idx[i]] + e->beta[i];
+        pos[i] = -1;
+        if (x >= fx->fit_min && x <= fx->max) {
+            pos[i] = nk;
+            keep[nk++] = idx[i];
+        }
+    }
+    if (nk < k) {
+        fit_eval r;
+        evaluate(c, s, keep, nk, &r);
+        if (!r.ok)
+            return TW_OK;
+        r.rss = rss_of_sum(c, s, keep, nk, r.beta);
+        double beta[KMAX];
+        for (int i = 0; i < k; i++)
+            beta[i] = pos[i] >= 0 ? r.beta[pos[i]] : 0.0;
+        *e = r;
+        memcpy(e->beta, beta, (size_t)k * sizeof *beta);
+        return TW_OK;
+    }
+    e->rss = rss_of_sum(c, s, idx, k, e->beta);
     return TW_OK;
 }
 
@@ -778,10 +804,10 @@ static tw_status recheck_ambiguous(doctor_ctx *c, dview *views, size_t nv, dresu
         if ((st = find_alternatives(c, views, nv, set, k, d->effect, base, &best, cand, 0u,
                                     eff_ratio, s, alt, &n_alt, err)))
             goto out_free;
-        if (n_alt == 0) {
-            d->ambiguous = 0;
-            d->n_alt = 0;
-        }
+        /* still ambiguous: report the alternatives of the final context */
+        d->ambiguous = n_alt > 0;
+        d->n_alt = n_alt;
+        memcpy(d->alt, alt, (size_t)n_alt * sizeof *alt);
     }
 out_free:
     free(s);
@@ -893,7 +919,7 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
             why = "BIC does not improve";
         else if (!(best.cv_rss < cur.cv_rss))
             why = "does not improve the held-out data";
-        else if (value <= e->min || value >= e->max)
+        else if (value <= e->fit_min || value >= e->max)
             why = "fitted value outside its physical bounds";
         if (why) {
             res->rejected = bj;
@@ -1779,6 +1805,11 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
              * set's own, jointly */
             for (int i = 0; i < res->n_steps; i++) {
                 dstep *d = &res->steps[i];
+                const vehicle_effect_info *fx = &c.fx[d->effect];
+                /* bounded: the joint linear step may cross a bound */
+                v_sel[i] = v_sel[i] < fx->fit_min ? fx->fit_min
+                           : v_sel[i] > fx->max   ? fx->max
+                                                  : v_sel[i];
                 d->value = res->theta[d->effect] = v_sel[i];
                 d->t = t_sel[i];
                 d->ci_lo = v_sel[i] - 1.96 * se_sel[i];

@@ -156,14 +156,20 @@ static void smooth_segments(double *x, size_t n, const unsigned char *seg, doubl
  * against cumulative distance x, weights exp(-(x_j - x_k)^2 / 2 sigma_m^2)
  * over |x_j - x_k| <= 3 sigma_m. Standing still adds samples at one x (their
  * altitude noise averages out instead of becoming grade), and the window
- * covers the same stretch of road at any speed. A window whose distance
- * spread is below sigma_m / 10 (not enough travel) gives grade 0. OUT dh[k] =
- * grade x dist[k], the per-second elevation difference that grade implies
- * (step 6 divides it by dist[k] again). scratch holds n doubles (x). */
-static void slope_over_distance(const double *h, const double *dist, size_t n,
-                                const unsigned char *seg, double sigma_m, double *scratch,
-                                double *dh)
+ * covers the same stretch of road at any speed. x comes from dist, the
+ * unsmoothed per-second distance. Seconds at one x form a group (one point
+ * of weight n and summed elevation), so a long stop costs one point, not n;
+ * non-finite elevations are left out. A window whose distance spread is
+ * below sigma_m / 10 (not enough travel) gives grade 0, as does a second
+ * without a finite elevation of its own. OUT grade[k] (dh / dx). Returns
+ * TW_ENOMEM when the group arrays cannot be allocated. */
+static tw_status slope_over_distance(const double *h, const double *dist, size_t n,
+                                     const unsigned char *seg, double sigma_m, double *grade)
 {
+    double *gx = malloc(3 * (n ? n : 1) * sizeof *gx);
+    if (!gx)
+        return TW_ENOMEM;
+    double *gw = gx + n, *gh = gw + n; /* group x, weight (finite samples), sum of h */
     const double reach = 3.0 * sigma_m, inv2s2 = 1.0 / (2.0 * sigma_m * sigma_m);
     const double min_var = 0.01 * sigma_m * sigma_m;
     size_t a = 0;
@@ -171,34 +177,62 @@ static void slope_over_distance(const double *h, const double *dist, size_t n,
         size_t b = a + 1;
         while (b < n && !seg[b])
             b++;
-        double *x = scratch;
-        x[a] = 0.0;
-        for (size_t k = a + 1; k < b; k++)
-            x[k] = x[k - 1] + (dist[k] > 0.0 ? dist[k] : 0.0);
-        size_t lo = a, hi = a; /* window [lo, hi) */
+        /* groups of seconds at one x */
+        size_t ng = 0;
+        double x = 0.0;
         for (size_t k = a; k < b; k++) {
-            while (x[k] - x[lo] > reach)
-                lo++;
-            if (hi < k + 1)
-                hi = k + 1;
-            while (hi < b && x[hi] - x[k] <= reach)
-                hi++;
-            /* one pass, offsets from sample k (|u| <= 3 sigma: no cancellation) */
-            double sw = 0.0, sx = 0.0, sh = 0.0, suu = 0.0, suh = 0.0;
-            for (size_t j = lo; j < hi; j++) {
-                double u = x[j] - x[k], dhj = h[j] - h[k], w = exp(-u * u * inv2s2);
-                sw += w;
-                sx += w * u;
-                sh += w * dhj;
-                suu += w * u * u;
-                suh += w * u * dhj;
+            if (k > a && dist[k] > 0.0)
+                x += dist[k];
+            if (ng == 0 || x != gx[ng - 1]) {
+                gx[ng] = x;
+                gw[ng] = gh[ng] = 0.0;
+                ng++;
             }
-            double sxx = suu - sx * sx / sw, sxh = suh - sx * sh / sw;
-            double grade = sxx > min_var * sw ? sxh / sxx : 0.0;
-            dh[k] = grade * dist[k];
+            if (isfinite(h[k])) {
+                gw[ng - 1] += 1.0;
+                gh[ng - 1] += h[k];
+            }
+        }
+        size_t lo = 0, hi = 0, g = 0, done = (size_t)-1; /* window [lo, hi) around group g */
+        double line = 0.0;                                /* the grade of group done */
+        x = 0.0;
+        for (size_t k = a; k < b; k++) {
+            if (k > a && dist[k] > 0.0)
+                x += dist[k];
+            if (x != gx[g])
+                g++;
+            if (!isfinite(h[k])) {
+                grade[k] = 0.0;
+                continue;
+            }
+            if (g != done) { /* the line does not depend on which second of the group */
+                while (gx[g] - gx[lo] > reach)
+                    lo++;
+                if (hi < g + 1)
+                    hi = g + 1;
+                while (hi < ng && gx[hi] - gx[g] <= reach)
+                    hi++;
+                /* one pass, offsets from x_k and h_k (|u| <= 3 sigma: no cancellation) */
+                double sw = 0.0, sx = 0.0, sh = 0.0, suu = 0.0, suh = 0.0;
+                for (size_t j = lo; j < hi; j++) {
+                    double u = gx[j] - gx[g], w = exp(-u * u * inv2s2);
+                    double wn = w * gw[j], dhs = gh[j] - gw[j] * h[k]; /* group sum of h - h_k */
+                    sw += wn;
+                    sx += wn * u;
+                    sh += w * dhs;
+                    suu += wn * u * u;
+                    suh += w * u * dhs;
+                }
+                double sxx = suu - sx * sx / sw, sxh = suh - sx * sh / sw;
+                line = sxx > min_var * sw ? sxh / sxx : 0.0;
+                done = g;
+            }
+            grade[k] = line;
         }
         a = b;
     }
+    free(gx);
+    return TW_OK;
 }
 
 typedef struct sample_key {
@@ -547,12 +581,20 @@ tw_status preprocess_run(const trip_raw *raw, const vehicle *veh,
     for (size_t k = 0; k < K; k++)
         out->dh_m[k] = out->seg_start[k] ? 0.0 : out->elev_m[k] - out->elev_m[k - 1];
 
-    /* 5. smoothing within segments */
+    /* 5. smoothing within segments; the extension's grade over distance
+     * (docs/model.md) takes the unsmoothed distance, then dh = grade x the
+     * smoothed one so that step 6 gives back atan(grade) */
     smooth_segments(v, K, out->seg_start, ps->speed_sigma_s, scratch);
+    if (ps->slope_sigma_m > 0.0) {
+        st = slope_over_distance(out->elev_m, out->dist_m, K, out->seg_start, ps->slope_sigma_m,
+                                 out->dh_m);
+        if (st)
+            goto out_free;
+    }
     smooth_segments(out->dist_m, K, out->seg_start, ps->distance_sigma_s, scratch);
-    if (ps->slope_sigma_m > 0.0) /* extension: grade over distance (docs/model.md) */
-        slope_over_distance(out->elev_m, out->dist_m, K, out->seg_start, ps->slope_sigma_m,
-                            scratch, out->dh_m);
+    if (ps->slope_sigma_m > 0.0)
+        for (size_t k = 0; k < K; k++)
+            out->dh_m[k] *= out->dist_m[k];
     else
         smooth_segments(out->dh_m, K, out->seg_start, ps->elevation_sigma_s, scratch);
 
@@ -561,7 +603,7 @@ tw_status preprocess_run(const trip_raw *raw, const vehicle *veh,
     for (size_t k = 0; k < K; k++) {
         double dx = out->dist_m[k];
         double th = dx < SLOPE_MIN_DX_M ? 0.0 : atan(out->dh_m[k] / dx);
-        if (fabs(th) > SLOPE_MAX_RAD) {
+        if (!(fabs(th) <= SLOPE_MAX_RAD)) { /* also NaN (a DEM without a value) */
             th = 0.0;
             out->n_slope_outliers++;
         }

@@ -33,20 +33,20 @@ static const vehicle_param_info params_[] = {
 };
 #undef PARAM_
 
-#define EFFECT_(id, name, unit, base, lo, hi) \
-    {#id, #name, unit, offsetof(vehicle_effects, name), base, lo, hi}
+#define EFFECT_(id, name, unit, base, lo, hi, fit_lo) \
+    {#id, #name, unit, offsetof(vehicle_effects, name), base, lo, hi, fit_lo}
 
 /* Physical bounds: what a calibration may propose for a two-wheeler. */
 static const vehicle_effect_info effects_[] = {
-    EFFECT_(aux_power, aux_power_delta_w, "W", 0.0, -1000.0, 5000.0),
-    EFFECT_(dc_resistance, dc_resistance_ohm, "ohm", 0.0, 0.0, 5.0),
-    EFFECT_(rotational_inertia, inertial_mass_kg, "kg", 0.0, 0.0, 200.0),
-    EFFECT_(aero_drag, cda_delta_m2, "m^2", 0.0, -1.0, 2.0),
-    EFFECT_(rolling_resistance, crr_delta, "-", 0.0, -0.05, 0.1),
-    EFFECT_(payload, payload_delta_kg, "kg", 0.0, -100.0, 500.0), /* -100: no rider, light bike */
-    EFFECT_(headwind, headwind_ms, "m/s", 0.0, -30.0, 30.0),
-    EFFECT_(regen_limit, regen_torque_scale, "-", 1.0, 0.0, 10.0),
-    EFFECT_(drivetrain_drag, drag_torque_nm, "Nm", 0.0, 0.0, 50.0), /* a drag, never an assist */
+    EFFECT_(aux_power, aux_power_delta_w, "W", 0.0, -1000.0, 5000.0, -1000.0),
+    EFFECT_(dc_resistance, dc_resistance_ohm, "ohm", 0.0, 0.0, 5.0, 0.0),
+    EFFECT_(rotational_inertia, inertial_mass_kg, "kg", 0.0, 0.0, 200.0, 0.0),
+    EFFECT_(aero_drag, cda_delta_m2, "m^2", 0.0, -1.0, 2.0, -1.0),
+    EFFECT_(rolling_resistance, crr_delta, "-", 0.0, -0.05, 0.1, -0.05),
+    EFFECT_(payload, payload_delta_kg, "kg", 0.0, -100.0, 500.0, -100.0), /* -100: no rider */
+    EFFECT_(headwind, headwind_ms, "m/s", 0.0, -30.0, 30.0, -30.0),
+    EFFECT_(regen_limit, regen_torque_scale, "-", 1.0, 0.0, 10.0, 0.0),
+    EFFECT_(drivetrain_drag, drag_torque_nm, "Nm", 0.0, -20.0, 50.0, 0.0), /* fitted >= 0 */
 };
 #undef EFFECT_
 
@@ -242,10 +242,11 @@ tw_status vehicle_validate(const vehicle *v, tw_error *err)
                             #key, v->preprocess.key);
     PREPROCESS_TIME_KEYS(PP_CHECK_)
 #undef PP_CHECK_
-    if (!isfinite(v->preprocess.slope_sigma_m) || v->preprocess.slope_sigma_m < 0.0 ||
+    if (!isfinite(v->preprocess.slope_sigma_m) ||
+        !(v->preprocess.slope_sigma_m == 0.0 || v->preprocess.slope_sigma_m >= 1.0) ||
         v->preprocess.slope_sigma_m > PREPROCESS_SLOPE_SIGMA_MAX_M)
         return tw_error_set(err, TW_ERANGE, 0, "slope_sigma_m",
-                            "preprocess.slope_sigma_m = %g is outside [0, %g] m",
+                            "preprocess.slope_sigma_m = %g must be 0 (off) or in [1, %g] m",
                             v->preprocess.slope_sigma_m, PREPROCESS_SLOPE_SIGMA_MAX_M);
     if (v->preprocess.speed_sigma_s > PREPROCESS_SIGMA_MAX_S ||
         v->preprocess.distance_sigma_s > PREPROCESS_SIGMA_MAX_S ||

@@ -109,7 +109,10 @@ typedef struct vehicle_effect_info {
     const char *unit;      /* "kg" */
     size_t offset;         /* offsetof(vehicle_effects, ...) */
     double baseline;       /* 0, or 1 for regen_torque_scale */
-    double min, max;       /* physical bounds */
+    double min, max;       /* bounds a profile may hold */
+    double fit_min;        /* lowest value the model doctor fits (>= min): drag_torque_nm
+                              0, a drag never an assist; min elsewhere. Profiles stored
+                              before that bound may hold down to min. */
 } vehicle_effect_info;
 
 /* Static tables; *n (OUT) receives the count. Never NULL. */

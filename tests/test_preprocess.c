@@ -503,6 +503,78 @@ START_TEST(test_slope_over_distance_wave)
 }
 END_TEST
 
+/*
+ * The grade over distance takes the unsmoothed distance, so smoothing the
+ * per-second distance (sigma 4 s) leaves a constant 5 % grade exact at every
+ * second: dh = grade x the smoothed dx, and step 6 gives atan(grade) back.
+ * (Built from the smoothed distance, the first ~20 s read 5 % too steep.)
+ */
+START_TEST(test_slope_over_distance_smoothed_dx)
+{
+    veh_unsmoothed();
+    veh.preprocess.distance_sigma_s = 4.0;
+    veh.preprocess.slope_sigma_m = 50.0;
+    static const trip_channel chs[3] = {TRIP_CH_TIME, TRIP_CH_SPEED, TRIP_CH_ALT};
+    trip_raw r;
+    raw_make(&r, 200, chs, 3);
+    for (int k = 0; k < 200; k++) {
+        r.ch[TRIP_CH_TIME][k] = k;
+        r.ch[TRIP_CH_SPEED][k] = 36.0;
+        r.ch[TRIP_CH_ALT][k] = 100.0 + 0.5 * k; /* x = 10 k m */
+    }
+    trip_channels c;
+    trip_channels_init(&c);
+    run_ok(&r, &c);
+    for (int k = 1; k < 200; k++)
+        NEAR(c.slope_rad[k], atan(0.05), 1e-12);
+    trip_channels_free(&c);
+    trip_raw_free(&r);
+}
+END_TEST
+
+/* A DEM without a value (NaN, status 0) for part of the track: no slope is
+ * NaN. Over time, the seconds whose dh is NaN get grade 0 and count as
+ * outliers; over distance the line leaves those seconds out and they get
+ * grade 0, the others keep the grade of test_elevation_callback (alt = 1e4
+ * lat). */
+static int dem_holes(void *ctx, double lat, double lon, double *alt)
+{
+    (void)ctx;
+    (void)lon;
+    *alt = lat > 2.5e-4 && lat < 4.5e-4 ? NAN : 1e4 * lat;
+    return 0;
+}
+
+START_TEST(test_slope_dem_holes)
+{
+    veh_unsmoothed();
+    static const trip_channel chs[3] = {TRIP_CH_TIME, TRIP_CH_LAT, TRIP_CH_LON};
+    trip_raw r;
+    raw_make(&r, 8, chs, 3);
+    for (int k = 0; k < 8; k++) {
+        r.ch[TRIP_CH_TIME][k] = k;
+        r.ch[TRIP_CH_LAT][k] = 1e-4 * k;
+        r.ch[TRIP_CH_LON][k] = 36.8;
+    }
+    trip_channels c;
+    trip_channels_init(&c);
+    double dx = R_EARTH * PI / 180.0 * 1e-4;
+    for (int pass = 0; pass < 2; pass++) {
+        veh.preprocess.slope_sigma_m = pass ? 20.0 : 0.0;
+        ck_assert_int_eq(preprocess_run(&r, &veh, dem_holes, NULL, &c, NULL), TW_OK);
+        for (int k = 0; k < 8; k++)
+            ck_assert_msg(isfinite(c.slope_rad[k]), "pass %d: slope[%d] is not finite", pass, k);
+        if (!pass)
+            ck_assert_msg(c.n_slope_outliers > 0, "%zu outliers", c.n_slope_outliers);
+        if (pass) /* seconds 3 and 4 have no elevation; the line through the rest */
+            for (int k = 1; k < 8; k++)
+                NEAR(c.slope_rad[k], k == 3 || k == 4 ? 0.0 : atan(1.0 / dx), 1e-9);
+    }
+    trip_channels_free(&c);
+    trip_raw_free(&r);
+}
+END_TEST
+
 /* slope_sigma_m is a profile setting: read, written back, range-checked. */
 START_TEST(test_slope_sigma_m_profile)
 {
@@ -523,6 +595,13 @@ START_TEST(test_slope_sigma_m_profile)
     ck_assert_str_eq(err.column, "slope_sigma_m");
     static const char big[] = "{\"id\":\"x\",\"preprocess\":{\"slope_sigma_m\":1001}}";
     ck_assert_int_eq(vehicle_from_json_text(v, big, sizeof big - 1, &err), TW_ERANGE);
+    /* below 1 m the window holds one second: rejected rather than silently flat */
+    static const char tiny[] = "{\"id\":\"x\",\"preprocess\":{\"slope_sigma_m\":0.5}}";
+    ck_assert_int_eq(vehicle_from_json_text(v, tiny, sizeof tiny - 1, &err), TW_ERANGE);
+    /* a profile stored before the doctor fitted drag >= 0 still loads */
+    static const char drag[] = "{\"id\":\"x\",\"effects\":{\"drag_torque_nm\":-0.3}}";
+    ck_assert_int_eq(vehicle_from_json_text(v, drag, sizeof drag - 1, &err), TW_OK);
+    NEAR(v->effects.drag_torque_nm, -0.3, 0.0);
     free(v);
 }
 END_TEST
@@ -865,6 +944,8 @@ static Suite *preprocess_suite(void)
     tcase_add_test(tr, test_slope_over_distance_stop);
     tcase_add_test(tr, test_slope_over_distance_wave);
     tcase_add_test(tr, test_slope_sigma_m_profile);
+    tcase_add_test(tr, test_slope_over_distance_smoothed_dx);
+    tcase_add_test(tr, test_slope_dem_holes);
     tcase_add_test(tr, test_elevation_callback);
     tcase_add_test(tr, test_speed_sources);
     tcase_add_test(tr, test_negative_speed);
