@@ -1873,7 +1873,9 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
             }
             /* and applying them (joint values, the others at baseline:
              * named->theta) must shrink the gap on the fitting and the
-             * held-out trips */
+             * held-out trips: the RMSE on both, and the |energy error| on
+             * the held-out trips (the fitting ones when none is given): a
+             * smaller RMSE bought with a worse Wh/km is not a found effect */
             const double *th = named->theta;
             summary f0, f1, h0, h1;
             st = summarise(&c, sel, n, theta0, 0, &f0, err);
@@ -1885,7 +1887,9 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
                 st = summarise(&c, sel, n, th, 1, &h1, err);
             if (st)
                 goto out_free;
-            int worse = f1.rss >= f0.rss || (h0.n > 0.0 && h1.rss >= h0.rss);
+            const summary *e0 = h0.n > 0.0 ? &h0 : &f0, *e1 = h0.n > 0.0 ? &h1 : &f1;
+            int worse = f1.rss >= f0.rss || (h0.n > 0.0 && h1.rss >= h0.rss) ||
+                        fabs(e1->e_sim - e1->e_meas) > fabs(e0->e_sim - e0->e_meas);
             for (int i = 0; worse && i < named->n_steps; i++)
                 res->steps[map[i]].weak_alone = 1;
         }
