@@ -377,24 +377,32 @@ END_TEST
  * (issue 5's example) holds here and on 4 of slow_doctor's 5 seed sets; on
  * the fifth rolling_resistance is reported ambiguous (no false name).
  */
-START_TEST(test_pairs)
+/* Hide effects[a] and effects[b] together on the standard set (GPS jitter
+ * jitter_m): both are named, each within 15 %, and the gap shrinks. */
+static void check_pair(int a, int b, double jitter_m)
 {
     setup();
-    static const int pairs[][2] = {{1, 6}, {5, 7}, {0, 8}, {1, 2}, {2, 4}};
-    const hidden h[2] = {effects[pairs[_i][0]], effects[pairs[_i][1]]};
+    const hidden h[2] = {effects[a], effects[b]};
     setopts so;
     setopts_default(&so);
+    so.jitter_m = jitter_m;
     hide(&so, h[0].param, h[0].value);
     hide(&so, h[1].param, h[1].value);
     tripset ts;
     make_trips(&so, &ts);
     cJSON *rep = diagnose(&ts, NULL, NULL);
     char what[128];
-    snprintf(what, sizeof what, "pair %s + %s", h[0].id, h[1].id);
+    snprintf(what, sizeof what, "jitter %g m, pair %s + %s", jitter_m, h[0].id, h[1].id);
     assert_named_exactly(rep, h, 2, what);
     assert_gap_shrinks(rep, what);
     cJSON_Delete(rep);
     free_trips(&ts);
+}
+
+START_TEST(test_pairs)
+{
+    static const int pairs[][2] = {{1, 6}, {5, 7}, {0, 8}, {1, 2}, {2, 4}};
+    check_pair(pairs[_i][0], pairs[_i][1], 0.0);
 }
 END_TEST
 
@@ -405,23 +413,8 @@ END_TEST
  */
 START_TEST(test_jitter_pairs)
 {
-    setup();
     static const int pairs[][2] = {{1, 2}, {0, 3}};
-    const hidden h[2] = {effects[pairs[_i][0]], effects[pairs[_i][1]]};
-    setopts so;
-    setopts_default(&so);
-    so.jitter_m = 0.3;
-    hide(&so, h[0].param, h[0].value);
-    hide(&so, h[1].param, h[1].value);
-    tripset ts;
-    make_trips(&so, &ts);
-    cJSON *rep = diagnose(&ts, NULL, NULL);
-    char what[128];
-    snprintf(what, sizeof what, "jitter 0.3 m, pair %s + %s", h[0].id, h[1].id);
-    assert_named_exactly(rep, h, 2, what);
-    assert_gap_shrinks(rep, what);
-    cJSON_Delete(rep);
-    free_trips(&ts);
+    check_pair(pairs[_i][0], pairs[_i][1], 0.3);
 }
 END_TEST
 
