@@ -493,6 +493,31 @@ static int ls_single(const vehicle *v, trip_raw *raw, const double *payload, int
     return rc;
 }
 
+/* The 4 fitting trips of seed set s with nothing hidden (city when odd,
+ * payload 70 + 15 k kg, noise 2 A, seeds 2000 + base + k) and GPS jitter
+ * jitter_m: OUT raw[4] (caller frees on 0) and their payloads pl[4]. Returns
+ * 0, or -1 (nothing left allocated). */
+static int fit_set(int s, double jitter_m, trip_raw *raw, double *pl)
+{
+    for (int i = 0; i < 4; i++) {
+        synth_options o;
+        synth_options_default(&o);
+        o.kind = (i + 1) % 2 ? SYNTH_CITY : SYNTH_HIGHWAY;
+        o.minutes = 40.0;
+        o.seed = 2000u + seed_base(s) + (uint64_t)i + 1;
+        o.payload_kg = pl[i] = 70.0 + 15.0 * (i + 1);
+        o.noise_a = 2.0;
+        o.gps_jitter_m = jitter_m;
+        tw_error err;
+        if (synth_generate(&veh, &o, &raw[i], NULL, &err) != TW_OK) {
+            for (int q = 0; q < i; q++)
+                trip_raw_free(&raw[q]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* model.md section 4's two biases apart: on nothing-hidden clean sets, the
  * least-squares rotational inertia and payload (each alone) for exact
  * pre-processing, speed smoothing only, grade smoothing only, and the
@@ -520,19 +545,9 @@ static int bias_decomposition(void)
         for (int s = 0; s < n_seeds; s++) {
             trip_raw raw[4];
             double pl[4];
-            for (int i = 0; i < 4; i++) {
-                synth_options o;
-                synth_options_default(&o);
-                o.kind = (i + 1) % 2 ? SYNTH_CITY : SYNTH_HIGHWAY;
-                o.minutes = 40.0;
-                o.seed = 2000u + seed_base(s) + (uint64_t)i + 1;
-                o.payload_kg = pl[i] = 70.0 + 15.0 * (i + 1);
-                o.noise_a = 2.0;
-                tw_error err;
-                if (synth_generate(&veh, &o, &raw[i], NULL, &err) != TW_OK) {
-                    free(v);
-                    return -1;
-                }
+            if (fit_set(s, 0.0, raw, pl)) {
+                free(v);
+                return -1;
             }
             *v = veh;
             v->preprocess.speed_sigma_s = pp[k].sv;
@@ -580,22 +595,9 @@ static int grade_sigma_table(void)
         for (int s = 0; s < n_seeds; s++) {
             trip_raw raw[4];
             double pl[4];
-            for (int i = 0; i < 4; i++) {
-                synth_options o;
-                synth_options_default(&o);
-                o.kind = (i + 1) % 2 ? SYNTH_CITY : SYNTH_HIGHWAY;
-                o.minutes = 40.0;
-                o.seed = 2000u + seed_base(s) + (uint64_t)i + 1;
-                o.payload_kg = pl[i] = 70.0 + 15.0 * (i + 1);
-                o.noise_a = 2.0;
-                o.gps_jitter_m = jit[j];
-                tw_error err;
-                if (synth_generate(&veh, &o, &raw[i], NULL, &err) != TW_OK) {
-                    for (int q = 0; q < i; q++)
-                        trip_raw_free(&raw[q]);
-                    free(v);
-                    return -1;
-                }
+            if (fit_set(s, jit[j], raw, pl)) {
+                free(v);
+                return -1;
             }
             int rc = 0;
             for (int k = 0; k < NS && !rc; k++) {
