@@ -681,6 +681,24 @@ static char *read_text(const char *path, size_t *len)
     return b;
 }
 
+/* The next line of a text being read in place: terminated (a trailing \r
+ * dropped) and returned; *cur moves past it (NULL after the last). NULL at
+ * the end or at an empty line. */
+static char *take_line(char **cur)
+{
+    char *line = *cur;
+    if (!line || !*line)
+        return NULL;
+    char *nl = strchr(line, '\n');
+    if (nl) {
+        *nl = '\0';
+        if (nl > line && nl[-1] == '\r')
+            nl[-1] = '\0';
+    }
+    *cur = nl ? nl + 1 : NULL;
+    return line;
+}
+
 /* Split line (modified in place) on sep into at most max fields; returns the
  * count. */
 static int split(char *line, char sep, char **f, int max)
@@ -736,15 +754,9 @@ static int load_euc(const char *path, double rpm_per_kmh, trip_raw *r)
     for (size_t c = 0; c < 7; c++)
         if (trip_raw_add_channel(r, chans[c]) != TW_OK)
             goto fail;
-    char *line = text, *f[64];
+    char *cur = text, *f[64];
     int header = 1, ok = 1;
-    while (line && *line) {
-        char *nl = strchr(line, '\n');
-        if (nl) {
-            *nl = '\0';
-            if (nl > line && nl[-1] == '\r')
-                nl[-1] = '\0';
-        }
+    for (char *line; (line = take_line(&cur));) {
         int nf = split(line, ',', f, 64);
         if (header) {
             for (int c = 0; c < 7; c++)
@@ -767,7 +779,6 @@ static int load_euc(const char *path, double rpm_per_kmh, trip_raw *r)
                 r->n++;
             }
         }
-        line = nl ? nl + 1 : NULL;
     }
     r->time_absolute = 1;
     free(text);
@@ -1030,15 +1041,9 @@ static int load_i3(const char *path, int drive_only, trip_raw *r, double *aux_w)
             goto fail;
     const double rpm_per_kmh = I3_RATIO / (3.6 * I3_RADIUS_M) * 30.0 / M_PI;
     double aux_sum = 0.0;
-    char *line = text, *f[64];
+    char *cur = text, *f[64];
     int header = 1;
-    while (line && *line) {
-        char *nl = strchr(line, '\n');
-        if (nl) {
-            *nl = '\0';
-            if (nl > line && nl[-1] == '\r')
-                nl[-1] = '\0';
-        }
+    for (char *line; (line = take_line(&cur));) {
         int nf = split(line, ';', f, 64);
         if (header) {
             for (int c = 0; c < NCOL; c++)
@@ -1060,7 +1065,6 @@ static int load_i3(const char *path, int drive_only, trip_raw *r, double *aux_w)
             r->ch[TRIP_CH_CURR][r->n] = -x[4] - (drive_only && x[3] > 0.0 ? aux / x[3] : 0.0);
             r->n++;
         }
-        line = nl ? nl + 1 : NULL;
     }
     free(text);
     *aux_w = r->n ? aux_sum / (double)r->n : NAN;
