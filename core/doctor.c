@@ -472,6 +472,8 @@ typedef struct dstep {
     int ambiguous;            /* 1: reported with alternatives, not named */
     int alt[NE_MAX];          /* alternatives (effect indices) */
     int n_alt;
+    int dep;                  /* >= 0: ambiguous because it is needed only alongside this
+                                 ambiguous step (effect index; recheck_dependents), else -1 */
     double value, ci_lo, ci_hi, t;
     double rmse_before, rmse_after, holdout_rmse_after, err_pct_after;
     double bic_delta, gain_rel;
@@ -814,6 +816,84 @@ out_free:
     return st;
 }
 
+/* A step that is needed only because of an ambiguous choice is ambiguous
+ * too. When step A is ambiguous with alternatives O, another step X may be
+ * there only to complete A: aero_drag (v^2) chosen for a hidden headwind
+ * (2 k w v + k w^2) needs a constant force beside it, so drivetrain_drag
+ * follows, while the headwind alone would have needed nothing. X is
+ * tested against the model with A replaced by each alternative (each
+ * single one, and all of them together) and X left out: when the data
+ * cannot tell that smaller model from the full one, X joins A's group
+ * (alternatives: A and that option; dep = A). Judged on the ambiguity
+ * found before this pass (no chains). The views' state is left moved. */
+static tw_status recheck_dependents(doctor_ctx *c, dview *views, size_t nv, dresult *res,
+                                    const double *theta0, tw_error *err)
+{
+    int amb0[KMAX], k = res->n_steps, n_amb = 0;
+    for (int i = 0; i < k; i++)
+        n_amb += amb0[i] = res->steps[i].ambiguous;
+    if (n_amb == 0 || n_amb == k)
+        return TW_OK;
+    allstats *s = malloc(sizeof *s);
+    if (!s)
+        return TW_ENOMEM;
+    tw_status st = TW_OK;
+    int all[KMAX];
+    for (int i = 0; i < k; i++)
+        all[i] = res->steps[i].effect;
+    double th[NE_MAX];
+    memcpy(th, res->theta, c->ne * sizeof *th);
+    fit_eval full;
+    if ((st = refit_eval(c, views, nv, all, k, th, s, &full, err)) || !full.ok)
+        goto out_free;
+    const double eff_ratio = n_effective(c, views, nv, all, k, full.beta, NULL) / full.n;
+    for (int a = 0; a < k; a++) {
+        if (!amb0[a])
+            continue;
+        const dstep *da = &res->steps[a];
+        for (int x = 0; x < k; x++) {
+            dstep *dx = &res->steps[x];
+            if (x == a || amb0[x] || dx->ambiguous)
+                continue;
+            /* options: each alternative alone, then all of them */
+            int n_opt = da->n_alt + (da->n_alt > 1);
+            for (int o = 0; o < n_opt && !dx->ambiguous; o++) {
+                int idx[KMAX + NE_MAX], m = 0;
+                for (int i = 0; i < k; i++)
+                    if (i != a && i != x)
+                        idx[m++] = all[i];
+                int first = o < da->n_alt ? o : 0, last = o < da->n_alt ? o + 1 : da->n_alt;
+                for (int q = first; q < last; q++) {
+                    int dup = 0;
+                    for (int i = 0; i < m; i++)
+                        dup |= idx[i] == da->alt[q];
+                    if (!dup && m < KMAX)
+                        idx[m++] = da->alt[q];
+                }
+                memcpy(th, res->theta, c->ne * sizeof *th);
+                th[all[a]] = theta0[all[a]];
+                th[all[x]] = theta0[all[x]];
+                for (int q = first; q < last; q++)
+                    th[da->alt[q]] = theta0[da->alt[q]];
+                fit_eval small;
+                if ((st = refit_eval(c, views, nv, idx, m, th, s, &small, err)))
+                    goto out_free;
+                if (small.ok && !told_apart(c, &full, &small, eff_ratio, 0.0)) {
+                    dx->ambiguous = 1;
+                    dx->dep = all[a];
+                    dx->n_alt = 0;
+                    dx->alt[dx->n_alt++] = all[a];
+                    for (int q = first; q < last && dx->n_alt < NE_MAX; q++)
+                        dx->alt[dx->n_alt++] = da->alt[q];
+                }
+            }
+        }
+    }
+out_free:
+    free(s);
+    return st;
+}
+
 static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult *res,
                                 tw_error *err)
 {
@@ -931,6 +1011,7 @@ static tw_status select_effects(doctor_ctx *c, dview *views, size_t nv, dresult 
         /* can the data tell bj from an alternative? */
         dstep *step = &res->steps[res->n_steps];
         memset(step, 0, sizeof *step);
+        step->dep = -1;
         step->effect = bj;
         const double eff_ratio = n_eff / best.n; /* n_eff per sample */
         if ((st = find_alternatives(c, views, nv, set, k, bj, res->theta, &best, cand, excluded,
@@ -1302,6 +1383,11 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
                             "not fit the vehicle; not named",
                             why, d->limit, e->unit);
         }
+        if (d->ambiguous && d->dep >= 0 && len > 0 && (size_t)len < sizeof evidence)
+            len += snprintf(evidence + len, sizeof evidence - (size_t)len,
+                            "; needed only alongside %s, itself ambiguous: with an "
+                            "alternative in its place this effect is not needed",
+                            c->fx[d->dep].id);
         if (d->ambiguous && len > 0 && (size_t)len < sizeof evidence) {
             len += snprintf(evidence + len, sizeof evidence - (size_t)len,
                             "; the data cannot tell it from:");
@@ -1792,6 +1878,8 @@ tw_status doctor_run(const vehicle *veh, const doctor_trip *trips, size_t n,
     st = exchange_steps(&c, sel, n, res, theta0, err);
     if (!st)
         st = recheck_ambiguous(&c, sel, n, res, theta0, err);
+    if (!st)
+        st = recheck_dependents(&c, sel, n, res, theta0, err);
     if (st)
         goto out_free;
     /* does the evidence survive other pre-processing? */

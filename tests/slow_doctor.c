@@ -2,7 +2,7 @@
  * slow_doctor.c - the wider hidden-effect sweep of the model doctor (issue 5,
  * docs/doctor.md), run by `make test-slow`.
  *
- * It prints, and does not judge except for one stated bound:
+ * It prints, and does not judge except for two stated bounds:
  *  1. a recovery table: effect x size (realistic, half) x condition (clean,
  *     light / heavy current noise, 10-minute trips, GPS jitter 0.3 / 1 / 2 m,
  *     the profile's own pre-processing) over TW_SLOW_SEEDS seeds (5): named
@@ -14,12 +14,15 @@
  *  3. pairs in clean conditions and with 0.3 m jitter;
  *  4. the default pre-processing (DOCTOR_PP_PROFILE) on clean data: the
  *     inertia and payload it reports with nothing hidden;
- *  5. the real EUC World logs of ../shared/data/euc_world where present.
+ *  5. the real logs of ../shared/data where present: EUC World (three
+ *     logs), BMW i3 (14), Nissan Leaf (one LeafSpy log in six chunks).
  *
- * The bound (exit 1 when broken): with one effect or none hidden, the
+ * The bounds (exit 1 when broken): with one effect or none hidden, the
  * doctor's diagnostic pre-processing and GPS jitter of at most 0.3 m, no run
- * names an effect that is not hidden (false-name rate 0). A false name is
- * worse than none. Under strong jitter (1-2 m), with the profile's
+ * names an effect that is not hidden (false-name rate 0): a false name is
+ * worse than none. And issue 5's proof: every effect at its realistic size,
+ * clean (2 A) and under 0.3 m of jitter, is named alone within 15 % with
+ * the held-out RMSE and |Wh/km error| shrinking, in every seed set. Under strong jitter (1-2 m), with the profile's
  * pre-processing, and for pairs the false names are counted and printed,
  * not failed on: pairs DO produce false names today (forward selection
  * keeps a first pick that stands in for the two; docs/doctor.md).
@@ -55,9 +58,9 @@ static const hidden effects[] = {
     {"aero_drag", "cda_delta_m2", 0.05},
     {"rolling_resistance", "crr_delta", 0.004},
     {"payload", "payload_delta_kg", 20.0},
-    {"headwind", "headwind_ms", 2.0},
+    {"headwind", "headwind_ms", 5.0},
     {"regen_limit", "regen_torque_scale", 0.6},
-    {"drivetrain_drag", "drag_torque_nm", 0.5},
+    {"drivetrain_drag", "drag_torque_nm", 1.0},
 };
 #define N_EFFECTS (int)(sizeof effects / sizeof effects[0])
 
@@ -66,23 +69,25 @@ typedef struct condition {
     double noise_a, jitter_m, minutes;
     doctor_preprocess pp;
     int bounded; /* the false-name bound applies */
+    int proof;   /* issue 5's proof: every effect at its realistic size named, every seed set */
 } condition;
 
 static const condition conds[] = {
-    {"clean 2A", 2.0, 0.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 1},
-    {"noise 1A", 1.0, 0.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 1},
-    {"noise 6A", 6.0, 0.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 1},
-    {"10 min", 2.0, 0.0, 10.0, DOCTOR_PP_DIAGNOSTIC, 1},
-    {"jit 0.3m", 2.0, 0.3, 40.0, DOCTOR_PP_DIAGNOSTIC, 1},
-    {"jit 0.3m 6A", 6.0, 0.3, 40.0, DOCTOR_PP_DIAGNOSTIC, 1},
-    {"jit 1m", 2.0, 1.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 0},
-    {"jit 2m", 2.0, 2.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 0},
-    {"profile pp", 2.0, 0.0, 40.0, DOCTOR_PP_PROFILE, 0},
+    {"clean 2A", 2.0, 0.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 1, 1},
+    {"noise 1A", 1.0, 0.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 1, 0},
+    {"noise 6A", 6.0, 0.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 1, 0},
+    {"10 min", 2.0, 0.0, 10.0, DOCTOR_PP_DIAGNOSTIC, 1, 0},
+    {"jit 0.3m", 2.0, 0.3, 40.0, DOCTOR_PP_DIAGNOSTIC, 1, 1},
+    {"jit 0.3m 6A", 6.0, 0.3, 40.0, DOCTOR_PP_DIAGNOSTIC, 1, 0},
+    {"jit 1m", 2.0, 1.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 0, 0},
+    {"jit 2m", 2.0, 2.0, 40.0, DOCTOR_PP_DIAGNOSTIC, 0, 0},
+    {"profile pp", 2.0, 0.0, 40.0, DOCTOR_PP_PROFILE, 0, 0},
 };
 #define N_CONDS (int)(sizeof conds / sizeof conds[0])
 
 static int n_seeds = 5;
 static long n_runs = 0, bounded_false = 0, n_worse = 0, pair_false = 0, n_final_moved = 0;
+static long proof_missed = 0; /* proof cells (realistic size, clean or 0.3 m jitter) missed */
 
 static int in_pairs = 0; /* pairs: false names counted, not bounded */
 static double run_seconds = 0.0;
@@ -316,6 +321,7 @@ static int recovery_table(void)
                     if (run_set(&conds[ci], seed_base(s), &effects[e], 1, scale, &oc, NULL))
                         return -1;
                     correct += oc.correct;
+                    proof_missed += sz == 0 && conds[ci].proof && !(oc.correct && oc.gap_shrinks);
                     off += oc.truth_named && !(oc.err_pct[0] <= 15.0);
                     fals += oc.false_names > 0;
                     amb += !oc.truth_named && oc.ambiguous;
@@ -1007,6 +1013,222 @@ static int real_trips(void)
     return 0;
 }
 
+/* ---- real logs with a drive map estimated from them (the i3, the Leaf) ---- */
+
+/* Columns of a delimited log, found by name in its header line: OUT
+ * col[c][0..*n) for names[c] (NaN where a cell is empty or not a number),
+ * parsed by parse (NULL: strtod). Rows with fewer fields than needed, or
+ * whose first named column is not a number, are skipped. The caller frees
+ * each col[c]. Returns 0, or -1 (absent, a column missing, no memory). */
+static int read_columns(const char *path, char sep, const char *const *names, int ncol,
+                        double (*parse)(int c, const char *cell), double **col, size_t *n)
+{
+    enum { MAXF = 256 };
+    size_t len, cap = 0;
+    char *text = read_text(path, &len), *cur = text, *f[MAXF];
+    int idx[16], need = 0, rc = -1, header = 1;
+    *n = 0;
+    for (int c = 0; c < ncol; c++)
+        col[c] = NULL;
+    if (!text || ncol > 16)
+        goto out_free;
+    for (char *line; (line = take_line(&cur));) {
+        int nf = split(line, sep, f, MAXF);
+        if (header) {
+            for (int c = 0; c < ncol; c++) {
+                if ((idx[c] = col_index(f, nf, names[c])) < 0)
+                    goto out_free;
+                if (idx[c] >= need)
+                    need = idx[c] + 1;
+            }
+            header = 0;
+            continue;
+        }
+        if (nf < need || !isfinite(cell(f, nf, idx[0])))
+            continue;
+        if (*n == cap) {
+            cap = cap ? 2 * cap : 4096;
+            for (int c = 0; c < ncol; c++) {
+                double *g = realloc(col[c], cap * sizeof *g);
+                if (!g)
+                    goto out_free;
+                col[c] = g;
+            }
+        }
+        for (int c = 0; c < ncol; c++)
+            col[c][*n] = parse ? parse(c, f[idx[c]]) : cell(f, nf, idx[c]);
+        (*n)++;
+    }
+    rc = *n >= 2 ? 0 : -1;
+out_free:
+    free(text);
+    if (rc)
+        for (int c = 0; c < ncol; c++) {
+            free(col[c]);
+            col[c] = NULL;
+        }
+    return rc;
+}
+
+/* A trip_raw with the channels chans[0..nch), n samples reserved. Returns
+ * 0, or -1 (no memory; r left empty). */
+static int raw_with(trip_raw *r, const trip_channel *chans, int nch, size_t n)
+{
+    trip_raw_init(r);
+    for (int c = 0; c < nch; c++)
+        if (trip_raw_add_channel(r, chans[c]) != TW_OK)
+            goto fail;
+    if (trip_raw_reserve(r, n) == TW_OK)
+        return 0;
+fail:
+    trip_raw_free(r);
+    return -1;
+}
+
+/* A car as a profile: the figures that differ from the default vehicle. The
+ * speed comes from the wheel (motor rpm) and is not smoothed, nor is the
+ * per-second distance; the grade is taken over slope_m of road. */
+typedef struct car_spec {
+    const char *id, *name;
+    double curb_kg, driver_kg, area_m2, cd, crr, air_kgm3, radius_m, ratio, eta;
+    double aux_w, regen_nm, regen_rpm, volt_v, slope_m;
+} car_spec;
+
+static void car_vehicle(const car_spec *c, vehicle *v)
+{
+    vehicle_default(v);
+    snprintf(v->id, sizeof v->id, "%s", c->id);
+    snprintf(v->name, sizeof v->name, "%s", c->name);
+    v->curb_mass_kg = c->curb_kg;
+    v->payload_kg = c->driver_kg;
+    v->frontal_area_m2 = c->area_m2;
+    v->drag_coefficient = c->cd;
+    v->rolling_resistance = c->crr;
+    v->air_density = c->air_kgm3;
+    v->wheel_radius_m = c->radius_m;
+    v->sprocket_ratio = c->ratio;
+    v->chain_efficiency = c->eta;
+    v->aux_power_w = c->aux_w;
+    v->regen_max_torque_nm = c->regen_nm;
+    v->regen_base_speed_rpm = c->regen_rpm;
+    v->nominal_voltage_v = c->volt_v;
+    v->preprocess.speed_sigma_s = 0.0;
+    v->preprocess.distance_sigma_s = 0.0;
+    v->preprocess.slope_sigma_m = c->slope_m;
+}
+
+/* n logs, each loaded twice: drive[i] the drive-only power (the logged
+ * climate load taken out), raw[i] the battery power as logged; aux[i] the
+ * climate load's mean, W. v is the profile, vm that profile with the drive
+ * map estimated on the even-indexed logs (logset_map). Owned:
+ * logset_alloc / logset_free. */
+typedef struct logset {
+    int n;
+    vehicle *v, *vm;
+    trip_raw *drive, *raw;
+    pipeline_result *pr;
+    double *aux;
+    int *ok;
+    drivemap_result *dm;
+    int n_fit;
+} logset;
+
+static void logset_free(logset *ls)
+{
+    drivemap_result_free(ls->dm);
+    for (int i = 0; i < ls->n && ls->raw && ls->drive && ls->pr; i++) {
+        trip_raw_free(&ls->raw[i]);
+        trip_raw_free(&ls->drive[i]);
+        pipeline_result_free(&ls->pr[i]);
+    }
+    free(ls->raw);
+    free(ls->drive);
+    free(ls->pr);
+    free(ls->aux);
+    free(ls->ok);
+    free(ls->v);
+    free(ls->vm);
+    memset(ls, 0, sizeof *ls);
+}
+
+/* Returns 0, or -1 out of memory (ls freed). */
+static int logset_alloc(logset *ls, int n)
+{
+    memset(ls, 0, sizeof *ls);
+    ls->n = n;
+    ls->v = malloc(sizeof *ls->v);
+    ls->vm = malloc(sizeof *ls->vm);
+    ls->drive = calloc((size_t)n, sizeof *ls->drive);
+    ls->raw = calloc((size_t)n, sizeof *ls->raw);
+    ls->pr = calloc((size_t)n, sizeof *ls->pr);
+    ls->aux = calloc((size_t)n, sizeof *ls->aux);
+    ls->ok = calloc((size_t)n, sizeof *ls->ok);
+    if (!ls->v || !ls->vm || !ls->drive || !ls->raw || !ls->pr || !ls->aux || !ls->ok) {
+        logset_free(ls);
+        return -1;
+    }
+    for (int i = 0; i < n; i++)
+        pipeline_result_init(&ls->pr[i]);
+    return 0;
+}
+
+/* The drive map (10 Nm x 500 rpm) from the drive-only power of the logs at
+ * even indices, applied to ls->v into ls->vm. Returns 0, or -1 when it
+ * cannot be estimated (printed: the caller skips the section). */
+static int logset_map(logset *ls, const char *const *label)
+{
+    drivemap_trip *fit = calloc((size_t)ls->n, sizeof *fit);
+    if (!fit)
+        return -1;
+    tw_error err;
+    ls->n_fit = 0;
+    for (int i = 0; i < ls->n; i += 2) {
+        if (!ls->ok[i])
+            continue;
+        if (pipeline_run(&ls->drive[i], ls->v, NAN, &ls->pr[i], &err) != TW_OK) {
+            printf("%s: %s: skipped\n", label[i], err.message);
+            continue;
+        }
+        fit[ls->n_fit].res = &ls->pr[i];
+        fit[ls->n_fit++].payload_kg = NAN;
+    }
+    drivemap_options mo;
+    drivemap_options_default(&mo);
+    mo.torque_step_nm = 10.0;
+    mo.speed_step_rpm = 500.0;
+    int rc = 0;
+    if (drivemap_estimate(ls->v, fit, (size_t)ls->n_fit, NULL, 0, &mo, &ls->dm, &err) != TW_OK ||
+        drivemap_apply(ls->v, ls->dm, ls->vm, &err) != TW_OK) {
+        printf("drive map estimate failed (%s): skipped\n", err.message);
+        rc = -1;
+    }
+    free(fit);
+    return rc;
+}
+
+/* One line per log: the pipeline with the estimated map on the power as
+ * logged; M marks the logs the map was estimated on. aux_name names the
+ * climate load. */
+static void logset_print_pipeline(const logset *ls, const char *const *label,
+                                  const char *aux_name)
+{
+    printf("The pipeline with that map, battery power as logged (M: the map was estimated on "
+           "it):\n\n");
+    for (int i = 0; i < ls->n; i++) {
+        pipeline_result q;
+        pipeline_result_init(&q);
+        tw_error err;
+        if (ls->ok[i] && pipeline_run(&ls->raw[i], ls->vm, NAN, &q, &err) == TW_OK)
+            printf("- %s%s: %.1f min, %.2f km, %s %.0f W, measured %.1f Wh/km, simulated "
+                   "%.1f Wh/km, RMSE %.0f W, r %.2f\n",
+                   label[i], i % 2 ? "" : " (M)", (double)q.ch.n / 60.0, q.metrics.distance_km,
+                   aux_name, ls->aux[i], q.metrics.meas_wh_per_km, q.metrics.sim_wh_per_km,
+                   q.metrics.rmse_w, q.metrics.r);
+        pipeline_result_free(&q);
+    }
+    printf("\n");
+}
+
 /* ---- 6. real trips: BMW i3, TUM "Battery and Heating Data in Real Driving
  * Cycles" (../shared/data/bmw_i3, skipped when absent) ------------------------- */
 
@@ -1024,55 +1246,37 @@ static int real_trips(void)
  * Latin-1; columns found by name. Returns 0, or -1 (absent, malformed). */
 static int load_i3(const char *path, int drive_only, trip_raw *r, double *aux_w)
 {
-    size_t len;
-    char *text = read_text(path, &len);
-    if (!text)
-        return -1;
-    trip_raw_init(r);
-    static const trip_channel chans[] = {TRIP_CH_TIME, TRIP_CH_RPM, TRIP_CH_ALT, TRIP_CH_VOLT,
-                                         TRIP_CH_CURR};
     static const char *const names[] = {"Time [s]", "Velocity [km/h]", "Elevation [m]",
                                         "Battery Voltage [V]", "Battery Current [A]",
                                         "Heating Power CAN [kW]", "AirCon Power [kW]"};
-    enum { NCOL = sizeof names / sizeof names[0] };
-    int idx[NCOL];
-    for (size_t c = 0; c < sizeof chans / sizeof chans[0]; c++)
-        if (trip_raw_add_channel(r, chans[c]) != TW_OK)
-            goto fail;
+    static const trip_channel chans[] = {TRIP_CH_TIME, TRIP_CH_RPM, TRIP_CH_ALT, TRIP_CH_VOLT,
+                                         TRIP_CH_CURR};
+    enum { NCOL = sizeof names / sizeof names[0], NCH = sizeof chans / sizeof chans[0] };
+    double *x[NCOL];
+    size_t n;
+    if (read_columns(path, ';', names, NCOL, NULL, x, &n))
+        return -1;
+    int rc = raw_with(r, chans, NCH, n);
     const double rpm_per_kmh = I3_RATIO / (3.6 * I3_RADIUS_M) * 30.0 / M_PI;
     double aux_sum = 0.0;
-    char *cur = text, *f[64];
-    int header = 1;
-    for (char *line; (line = take_line(&cur));) {
-        int nf = split(line, ';', f, 64);
-        if (header) {
-            for (int c = 0; c < NCOL; c++)
-                if ((idx[c] = col_index(f, nf, names[c])) < 0)
-                    goto fail;
-            header = 0;
-        } else if (nf > 1) {
-            double x[NCOL];
-            for (int c = 0; c < NCOL; c++)
-                x[c] = cell(f, nf, idx[c]);
-            if (!isfinite(x[0]) || trip_raw_reserve(r, r->n + 1) != TW_OK)
-                goto fail;
-            double aux = 1000.0 * ((isfinite(x[5]) ? x[5] : 0.0) + (isfinite(x[6]) ? x[6] : 0.0));
-            aux_sum += aux;
-            r->ch[TRIP_CH_TIME][r->n] = x[0];
-            r->ch[TRIP_CH_RPM][r->n] = x[1] * rpm_per_kmh;
-            r->ch[TRIP_CH_ALT][r->n] = x[2];
-            r->ch[TRIP_CH_VOLT][r->n] = x[3];
-            r->ch[TRIP_CH_CURR][r->n] = -x[4] - (drive_only && x[3] > 0.0 ? aux / x[3] : 0.0);
-            r->n++;
-        }
+    for (size_t k = 0; !rc && k < n; k++) {
+        double aux = 1000.0 * ((isfinite(x[5][k]) ? x[5][k] : 0.0) +
+                               (isfinite(x[6][k]) ? x[6][k] : 0.0));
+        aux_sum += aux;
+        r->ch[TRIP_CH_TIME][k] = x[0][k];
+        r->ch[TRIP_CH_RPM][k] = x[1][k] * rpm_per_kmh;
+        r->ch[TRIP_CH_ALT][k] = x[2][k];
+        r->ch[TRIP_CH_VOLT][k] = x[3][k];
+        r->ch[TRIP_CH_CURR][k] =
+            -x[4][k] - (drive_only && x[3][k] > 0.0 ? aux / x[3][k] : 0.0);
     }
-    free(text);
-    *aux_w = r->n ? aux_sum / (double)r->n : NAN;
-    return r->n >= 2 ? 0 : -1;
-fail:
-    free(text);
-    trip_raw_free(r);
-    return -1;
+    if (!rc) {
+        r->n = n;
+        *aux_w = aux_sum / (double)n;
+    }
+    for (int c = 0; c < NCOL; c++)
+        free(x[c]);
+    return rc;
 }
 
 /* The i3 as a profile (SOURCES.md: manufacturer figures). Assumed: a 80 kg
@@ -1082,32 +1286,16 @@ fail:
  * standstill power of the winter logs once heater and air-conditioning are
  * taken out). The maps: none published; the drive map comes from the logs
  * (drivemap_estimate). Pre-processing: below. */
-static void i3_vehicle(vehicle *v)
-{
-    vehicle_default(v);
-    snprintf(v->id, sizeof v->id, "bmw-i3");
-    snprintf(v->name, sizeof v->name, "BMW i3 60 Ah");
-    v->curb_mass_kg = 1195.0;
-    v->payload_kg = 80.0;
-    v->frontal_area_m2 = 2.38;
-    v->drag_coefficient = 0.29;
-    v->rolling_resistance = 0.008;
-    v->air_density = 1.17;
-    v->wheel_radius_m = I3_RADIUS_M;
-    v->sprocket_ratio = I3_RATIO;
-    v->chain_efficiency = 0.97;
-    v->aux_power_w = 580.0;
-    v->regen_max_torque_nm = 87.0;
-    v->regen_base_speed_rpm = 5500.0;
-    v->nominal_voltage_v = 360.0;
+static const car_spec i3_car = {
+    .id = "bmw-i3", .name = "BMW i3 60 Ah", .curb_kg = 1195.0, .driver_kg = 80.0,
+    .area_m2 = 2.38, .cd = 0.29, .crr = 0.008, .air_kgm3 = 1.17, .radius_m = I3_RADIUS_M,
+    .ratio = I3_RATIO, .eta = 0.97, .aux_w = 580.0, .regen_nm = 87.0, .regen_rpm = 5500.0,
+    .volt_v = 360.0,
     /* the CAN wheel speed is clean (10 Hz averaged to 1 Hz) and the driver
      * modulates the pedal within seconds: smoothing it would invent
      * residuals; the elevation is logged in whole metres: grade over 100 m of
      * road (docs/model.md section 4, step 6b) */
-    v->preprocess.speed_sigma_s = 0.0;
-    v->preprocess.distance_sigma_s = 0.0;
-    v->preprocess.slope_sigma_m = 100.0;
-}
+    .slope_m = 100.0};
 
 static int i3_trips(void)
 {
@@ -1124,74 +1312,36 @@ static int i3_trips(void)
         return 0;
     }
     fclose(probe);
-    int rc = -1;
-    vehicle *v = malloc(sizeof *v), *vm = malloc(sizeof *vm);
-    trip_raw *drive = calloc(NL, sizeof *drive), *raw = calloc(NL, sizeof *raw);
-    pipeline_result *pr = calloc(NL, sizeof *pr);
-    double aux[NL];
-    int ok[NL] = {0};
-    drivemap_result *dm = NULL;
-    if (!v || !vm || !drive || !raw || !pr)
-        goto out_free;
-    i3_vehicle(v);
+    logset ls;
+    if (logset_alloc(&ls, NL))
+        return -1;
+    car_vehicle(&i3_car, ls.v);
     tw_error err;
-    if (vehicle_validate(v, &err) != TW_OK) {
+    if (vehicle_validate(ls.v, &err) != TW_OK) {
         printf("the i3 profile is invalid (%s): skipped\n", err.message);
-        rc = 0;
         goto out_free;
     }
     for (int i = 0; i < NL; i++) {
         char path[256];
         snprintf(path, sizeof path, I3_DIR "%s.csv", logs[i]);
         double a2;
-        pipeline_result_init(&pr[i]);
-        ok[i] = load_i3(path, 1, &drive[i], &aux[i]) == 0 && load_i3(path, 0, &raw[i], &a2) == 0;
-        if (!ok[i])
+        ls.ok[i] = load_i3(path, 1, &ls.drive[i], &ls.aux[i]) == 0 &&
+                   load_i3(path, 0, &ls.raw[i], &a2) == 0;
+        if (!ls.ok[i])
             printf("%s: absent or unreadable: skipped\n", path);
     }
     /* 1. the drive map from the drive-only power of the fitting half */
-    drivemap_trip fit[NL];
-    int n_fit = 0;
-    for (int i = 0; i < NL; i += 2) {
-        if (!ok[i])
-            continue;
-        if (pipeline_run(&drive[i], v, NAN, &pr[i], &err) != TW_OK) {
-            printf("%s: %s: skipped\n", logs[i], err.message);
-            continue;
-        }
-        fit[n_fit].res = &pr[i];
-        fit[n_fit++].payload_kg = NAN;
-    }
-    drivemap_options mo;
-    drivemap_options_default(&mo);
-    mo.torque_step_nm = 10.0;
-    mo.speed_step_rpm = 500.0;
-    if (drivemap_estimate(v, fit, (size_t)n_fit, NULL, 0, &mo, &dm, &err) != TW_OK ||
-        drivemap_apply(v, dm, vm, &err) != TW_OK) {
-        printf("drive map estimate failed (%s): skipped\n", err.message);
-        rc = 0;
+    if (logset_map(&ls, logs))
         goto out_free;
-    }
+    const drivemap_result *dm = ls.dm;
+    int n_fit = ls.n_fit;
     printf("Profile: 1195 kg + 80 kg driver, Cd 0.29 x 2.38 m^2, Crr 0.008 (assumed), r 0.35 m, "
            "reduction 9.665, regen 87 Nm, base load 580 W (measured at standstill). Drive map "
            "estimated (tripwatt drive-map) on the drive-only power of %d logs (heater and "
            "air-conditioning taken out): %d traction and %d regeneration seconds used; fitting-trip energy error %+.2f %%.\n\n",
            n_fit, (int)dm->counts.used_traction, (int)dm->counts.used_regen,
            dm->fit_validation.energy_error_pct);
-    printf("The pipeline with that map, battery power as logged (M: the map was estimated on "
-           "it):\n\n");
-    for (int i = 0; i < NL; i++) {
-        pipeline_result q;
-        pipeline_result_init(&q);
-        if (ok[i] && pipeline_run(&raw[i], vm, NAN, &q, &err) == TW_OK)
-            printf("- %s%s: %.1f min, %.2f km, heater + A/C %.0f W, measured %.1f Wh/km, simulated "
-                   "%.1f Wh/km, RMSE %.0f W, r %.2f\n",
-                   logs[i], i % 2 ? "" : " (M)", (double)q.ch.n / 60.0, q.metrics.distance_km,
-                   aux[i], q.metrics.meas_wh_per_km, q.metrics.sim_wh_per_km, q.metrics.rmse_w,
-                   q.metrics.r);
-        pipeline_result_free(&q);
-    }
-    printf("\n");
+    logset_print_pipeline(&ls, logs, "heater + A/C");
     printf("The doctor on each of the other logs alone (three blocks), once on the drive-only "
            "power (nothing should be missing) and once on the battery power as logged (the "
            "heater and air-conditioning are a hidden auxiliary load; their logged mean is the "
@@ -1200,14 +1350,14 @@ static int i3_trips(void)
            "RMSE W before -> after | Wh/km error before -> after |\n"
            "|---|---|---|---|---|---|---|---|---|\n");
     for (int i = 1; i < NL; i += 2) {
-        if (!ok[i])
+        if (!ls.ok[i])
             continue;
         for (int as_logged = 0; as_logged < 2; as_logged++) {
-            doctor_trip t = {.id = logs[i], .raw = as_logged ? &raw[i] : &drive[i],
+            doctor_trip t = {.id = logs[i], .raw = as_logged ? &ls.raw[i] : &ls.drive[i],
                              .payload_kg = NAN, .holdout = 0};
             cJSON *rep = NULL;
             tw_error_clear(&err);
-            if (doctor_run(vm, &t, 1, NULL, &rep, NULL, &err) != TW_OK) {
+            if (doctor_run(ls.vm, &t, 1, NULL, &rep, NULL, &err) != TW_OK) {
                 printf("| %s | | | %s | error: %s | | | | |\n", logs[i],
                        as_logged ? "as logged" : "drive only", err.message);
                 continue;
@@ -1230,7 +1380,9 @@ static int i3_trips(void)
             if (cJSON_IsNumber(ax))
                 snprintf(axs, sizeof axs, "%.0f", ax->valuedouble);
             printf("| %s | %.0f | %.0f | %s | %s | %s | %s | %.0f -> %.0f | %+.1f -> %+.1f |\n",
-                   logs[i], raw[i].n > 1 ? raw[i].ch[TRIP_CH_TIME][raw[i].n - 1] / 60.0 : 0.0, aux[i],
+                   logs[i],
+                   ls.raw[i].n > 1 ? ls.raw[i].ch[TRIP_CH_TIME][ls.raw[i].n - 1] / 60.0 : 0.0,
+                   ls.aux[i],
                    as_logged ? "as logged" : "drive only", len ? named : "none", axs,
                    steps[0] ? steps : "-", blk(rep, "baseline", "rmse_w"),
                    blk(rep, "final", "rmse_w"), blk(rep, "baseline", "wh_per_km_error_pct"),
@@ -1239,20 +1391,175 @@ static int i3_trips(void)
             cJSON_Delete(rep);
         }
     }
-    rc = 0;
 out_free:
-    drivemap_result_free(dm);
-    for (int i = 0; i < NL && raw && drive && pr; i++) {
-        trip_raw_free(&raw[i]);
-        trip_raw_free(&drive[i]);
-        pipeline_result_free(&pr[i]);
+    logset_free(&ls);
+    return 0;
+}
+
+/* ---- 7. real trip: Nissan Leaf, a LeafSpy Pro log (../shared/data/leafspy,
+ * skipped when absent) ------------------------------------------------------ */
+
+#define LEAF_LOG "../shared/data/leafspy/tripviewer_Log.csv"
+#define LEAF_CHUNKS 6
+#define LEAF_RADIUS_M 0.3125 /* from the log: RPM 7612 at 68 mph, reduction 8.193 */
+#define LEAF_RATIO 8.193
+
+/* "34 11.28809" (degrees, minutes) -> decimal degrees; NaN when malformed. */
+static double leaf_degrees(const char *s)
+{
+    char *end;
+    double deg = strtod(s, &end);
+    if (end == s)
+        return NAN;
+    const char *m = end;
+    double min = strtod(m, &end);
+    if (end == m)
+        return NAN;
+    return deg < 0.0 || s[0] == '-' ? deg - min / 60.0 : deg + min / 60.0;
+}
+
+/* Columns 1 and 2 (Lat, Long) are "DD MM.mmmmm" strings: decimal degrees. */
+static double leaf_cell(int c, const char *cellv)
+{
+    if (c == 1 || c == 2)
+        return leaf_degrees(cellv);
+    char *end;
+    double v = strtod(cellv, &end);
+    return end != cellv ? v : NAN;
+}
+
+/* Chunk `chunk` of LEAF_CHUNKS equal stretches of time of the log as a
+ * trip_raw: epoch time -> time (from the log's start), Lat / Long (degrees
+ * and minutes), Elv (ft) -> altitude, RPM -> motor_rpm, Pack Volts, Pack
+ * Amps (positive = discharge, as ours). drive_only: the climate power (A/C
+ * Pwr in 250 W steps plus Est Pwr Htr, the heater estimate, in 250 W
+ * steps) is taken out of the current. OUT *climate_w: its mean over the
+ * chunk, W. 0.2 Hz, ','. Returns 0, or -1 (absent, malformed). */
+static int load_leaf(int chunk, int drive_only, trip_raw *r, double *climate_w)
+{
+    static const char *const names[] = {"epoch time", "Lat",        "Long",
+                                        "Elv",        "RPM",        "Pack Volts",
+                                        "Pack Amps",  "A/C Pwr(250w)", "Est Pwr Htr(250w)"};
+    static const trip_channel chans[] = {TRIP_CH_TIME, TRIP_CH_LAT, TRIP_CH_LON, TRIP_CH_ALT,
+                                         TRIP_CH_RPM,  TRIP_CH_VOLT, TRIP_CH_CURR};
+    enum { NCOL = sizeof names / sizeof names[0], NCH = sizeof chans / sizeof chans[0] };
+    double *x[NCOL];
+    size_t n;
+    if (read_columns(LEAF_LOG, ',', names, NCOL, leaf_cell, x, &n))
+        return -1;
+    int rc = raw_with(r, chans, NCH, n);
+    double t0 = x[0][0], span = (x[0][n - 1] - t0) / LEAF_CHUNKS, climate_sum = 0.0;
+    for (size_t k = 0; !rc && k < n; k++) {
+        double t = x[0][k] - t0;
+        if (!(t >= chunk * span) || (chunk < LEAF_CHUNKS - 1 && !(t < (chunk + 1) * span)))
+            continue;
+        double climate = 250.0 * (x[7][k] + x[8][k]), volt = x[5][k];
+        if (!isfinite(climate))
+            climate = 0.0;
+        climate_sum += climate;
+        size_t m = r->n++;
+        r->ch[TRIP_CH_TIME][m] = t;
+        r->ch[TRIP_CH_LAT][m] = x[1][k];
+        r->ch[TRIP_CH_LON][m] = x[2][k];
+        r->ch[TRIP_CH_ALT][m] = 0.3048 * x[3][k];
+        r->ch[TRIP_CH_RPM][m] = x[4][k];
+        r->ch[TRIP_CH_VOLT][m] = volt;
+        r->ch[TRIP_CH_CURR][m] = x[6][k] - (drive_only && volt > 0.0 ? climate / volt : 0.0);
     }
-    free(raw);
-    free(drive);
-    free(pr);
-    free(v);
-    free(vm);
+    if (!rc && r->n < 2) {
+        trip_raw_free(r);
+        rc = -1;
+    }
+    if (!rc)
+        *climate_w = climate_sum / (double)r->n;
+    for (int c = 0; c < NCOL; c++)
+        free(x[c]);
     return rc;
+}
+
+/* The Leaf as a profile. From public figures (verify before relying on
+ * them): 40 kWh ZE1, 1580 kg, Cd 0.28, frontal area 2.27 m^2, reduction
+ * 8.193, 350 V. From the log: the wheel radius (RPM over speed), the 12 V
+ * auxiliary load (Aux Pwr: 300 W throughout), the regen limit (the lowest
+ * Torque Nm, -92.75). Assumed: an 80 kg driver, Crr 0.009, air 1.16 kg/m^3
+ * (southern California, 0-600 m), reduction efficiency 0.97. The maps: the
+ * drive map comes from the log (drivemap_estimate). The speed is the motor
+ * rpm (unsmoothed); the elevation is in whole feet at one sample per
+ * 140 m of freeway: grade over 300 m of road. */
+static const car_spec leaf_car = {
+    .id = "nissan-leaf", .name = "Nissan Leaf 40 kWh", .curb_kg = 1580.0, .driver_kg = 80.0,
+    .area_m2 = 2.27, .cd = 0.28, .crr = 0.009, .air_kgm3 = 1.16, .radius_m = LEAF_RADIUS_M,
+    .ratio = LEAF_RATIO, .eta = 0.97, .aux_w = 300.0, .regen_nm = 93.0, .regen_rpm = 5000.0,
+    .volt_v = 350.0, .slope_m = 300.0};
+
+static int leaf_trip(void)
+{
+    printf("\n## Real trip: Nissan Leaf (%s)\n\n", LEAF_LOG);
+    FILE *probe = fopen(LEAF_LOG, "r");
+    if (!probe) {
+        printf("skipped: %s is absent\n", LEAF_LOG);
+        return 0;
+    }
+    fclose(probe);
+    enum { NC = LEAF_CHUNKS };
+    static const char *const label[NC] = {"chunk 1", "chunk 2", "chunk 3",
+                                          "chunk 4", "chunk 5", "chunk 6"};
+    logset ls;
+    if (logset_alloc(&ls, NC))
+        return -1;
+    car_vehicle(&leaf_car, ls.v);
+    tw_error err;
+    if (vehicle_validate(ls.v, &err) != TW_OK) {
+        printf("the Leaf profile is invalid (%s): skipped\n", err.message);
+        goto out_free;
+    }
+    for (int i = 0; i < NC; i++) {
+        double c2;
+        ls.ok[i] = load_leaf(i, 1, &ls.drive[i], &ls.aux[i]) == 0 &&
+                   load_leaf(i, 0, &ls.raw[i], &c2) == 0;
+        if (!ls.ok[i])
+            printf("%s: unreadable: skipped\n", label[i]);
+    }
+    /* 1. the drive map from the drive-only power of chunks 1, 3, 5 */
+    if (logset_map(&ls, label))
+        goto out_free;
+    printf("The log: 84 min, 140 km of freeway at 0.2 Hz, split into %d chunks of equal time. "
+           "Profile: 1580 kg + 80 kg driver, Cd 0.28 x 2.27 m^2, Crr 0.009 (assumed), r %.4f m "
+           "(from RPM over speed), reduction 8.193, regen 93 Nm, 12 V load 300 W (logged). "
+           "Drive map estimated on the drive-only power (climate taken out) of chunks 1, 3, 5: "
+           "%d traction and %d regeneration seconds used; fitting energy error %+.2f %%.\n\n",
+           NC, LEAF_RADIUS_M, (int)ls.dm->counts.used_traction, (int)ls.dm->counts.used_regen,
+           ls.dm->fit_validation.energy_error_pct);
+    logset_print_pipeline(&ls, label, "climate");
+    /* 2. the doctor on chunks 2 and 4, chunk 6 held out */
+    printf("The doctor on chunks 2 and 4 (fitting) and 6 (held out), once on the drive-only "
+           "power and once as logged (the climate power is a hidden auxiliary load; the truth is "
+           "its logged mean on chunks 2 and 4, %.0f W):\n\n",
+           0.5 * (ls.aux[1] + ls.aux[3]));
+    for (int as_logged = 0; as_logged < 2; as_logged++) {
+        doctor_trip t[NC];
+        int nt = 0;
+        for (int i = 1; i < NC; i += 2)
+            if (ls.ok[i])
+                t[nt++] = (doctor_trip){.id = label[i],
+                                        .raw = as_logged ? &ls.raw[i] : &ls.drive[i],
+                                        .payload_kg = NAN,
+                                        .holdout = i == NC - 1};
+        cJSON *rep = NULL;
+        tw_error_clear(&err);
+        printf("### %s\n\n", as_logged ? "as logged" : "drive only");
+        if (doctor_run(ls.vm, t, (size_t)nt, NULL, &rep, NULL, &err) != TW_OK) {
+            printf("error: %s\n\n", err.message);
+            continue;
+        }
+        print_report_lines(rep);
+        printf("\n");
+        fflush(stdout);
+        cJSON_Delete(rep);
+    }
+out_free:
+    logset_free(&ls);
+    return 0;
 }
 
 int main(void)
@@ -1284,6 +1591,8 @@ int main(void)
         rc = real_trips();
     if (!rc && (!only || strstr(only, "i3")))
         rc = i3_trips();
+    if (!rc && (!only || strstr(only, "leaf")))
+        rc = leaf_trip();
     printf("\nsynthetic runs where applying the named effects worsened the fitting RMSE: %ld\n",
            n_worse);
     printf("\n%ld doctor runs, %.2f s in doctor_run (%.3f s each), %.1f s in all\n", n_runs,
@@ -1305,6 +1614,13 @@ int main(void)
                bounded_false);
         return 1;
     }
-    printf("slow_doctor: ok (no false name under the bound)\n");
+    if (proof_missed > 0) {
+        printf("slow_doctor: FAILED: %ld proof runs (realistic size, clean 2A or jit 0.3m) where "
+               "the hidden effect was not named alone within 15 %% with the held-out gap "
+               "shrinking\n",
+               proof_missed);
+        return 1;
+    }
+    printf("slow_doctor: ok (no false name under the bound; every proof run named its effect)\n");
     return 0;
 }

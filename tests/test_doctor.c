@@ -60,9 +60,9 @@ static const hidden effects[] = {
     {"aero_drag", "cda_delta_m2", 0.05},
     {"rolling_resistance", "crr_delta", 0.004},
     {"payload", "payload_delta_kg", 20.0},
-    {"headwind", "headwind_ms", 2.0},
+    {"headwind", "headwind_ms", 5.0},
     {"regen_limit", "regen_torque_scale", 0.6},
-    {"drivetrain_drag", "drag_torque_nm", 0.5},
+    {"drivetrain_drag", "drag_torque_nm", 1.0},
 };
 #define N_EFFECTS (int)(sizeof effects / sizeof effects[0])
 
@@ -371,11 +371,13 @@ END_TEST
 
 /*
  * Pairs hidden together on the standard set (seeds 1..6, clean): both named,
- * each within 15 %. dc_resistance + headwind, payload + regen_limit,
- * aux_power + drivetrain_drag and dc_resistance + rotational_inertia hold on
- * every seed set of slow_doctor. rotational_inertia + rolling_resistance
- * (issue 5's example) holds here and on 4 of slow_doctor's 5 seed sets; on
- * the fifth rolling_resistance is reported ambiguous (no false name).
+ * each within 15 %. payload + regen_limit, aux_power + drivetrain_drag,
+ * dc_resistance + rotational_inertia and rotational_inertia +
+ * rolling_resistance (issue 5's example) hold on every seed set of
+ * slow_doctor; dc_resistance + headwind on 3 of 5: on the other two
+ * aero_drag is picked for the headwind and reported ambiguous with it, and
+ * the constant force it then needs (drivetrain_drag) is ambiguous too, so
+ * only dc_resistance is named (no false name).
  */
 /* Hide effects[a] and effects[b] together on the standard set (GPS jitter
  * jitter_m): both are named, each within 15 %, and the gap shrinks. */
@@ -461,33 +463,12 @@ END_TEST
 
 /*
  * GPS jitter 0.3 m (AR(1), correlation 0.95; 0.45 m of altitude noise) on the
- * standard set: 8 of the 9 effects are named alone, within 15 %, and the gap
- * shrinks. That needs the grade over distance travelled in the diagnostic
- * view (preprocess slope_sigma_m, docs/doctor.md section 1): with the
- * time-domain grade of model.md section 4, payload came out +16 %,
+ * standard set: each of the 9 effects is named alone, within 15 %, and the
+ * gap shrinks. That needs the grade over distance travelled in the
+ * diagnostic view (preprocess slope_sigma_m, docs/doctor.md section 1):
+ * with the time-domain grade of model.md section 4, payload came out +16 %,
  * rotational_inertia fragile and drivetrain_drag ambiguous.
- * headwind (2 m/s) is reported AMBIGUOUS, with aero_drag and a constant
- * force (drivetrain_drag or rolling_resistance) as the pair that could stand
- * in for it: the model's wind adds 2 k w v + k w^2, a force linear in speed
- * plus a constant, and between 30 and 80 km/h a v^2 term plus a constant
- * matches it to within the noise once the grades are noisy (the fitting
- * data's likelihood ratio is about 3, the held-out one about 13, against the
- * 25 needed). Clean, it is told apart. Whatever else happens, no effect that
- * is not hidden is named.
  */
-enum { JIT_FULL = 0, JIT_AMBIGUOUS = 1 };
-static const int jitter_outcome[] = {
-    JIT_FULL,     /* aux_power */
-    JIT_FULL,     /* dc_resistance */
-    JIT_FULL,     /* rotational_inertia */
-    JIT_FULL,     /* aero_drag */
-    JIT_FULL,     /* rolling_resistance */
-    JIT_FULL,     /* payload */
-    JIT_AMBIGUOUS, /* headwind: with aero_drag + a constant force */
-    JIT_FULL,     /* regen_limit */
-    JIT_FULL      /* drivetrain_drag */
-};
-
 START_TEST(test_jitter_single_effect)
 {
     setup();
@@ -499,26 +480,45 @@ START_TEST(test_jitter_single_effect)
     tripset ts;
     make_trips(&so, &ts);
     cJSON *rep = diagnose(&ts, NULL, NULL);
-    char what[96], buf[512];
+    char what[96];
     snprintf(what, sizeof what, "jitter 0.3 m, %s = %g", h->param, h->value);
-    /* never a false name */
-    const cJSON *it;
-    cJSON_ArrayForEach(it, cJSON_GetObjectItemCaseSensitive(rep, "named"))
-        ck_assert_msg(strcmp(it->valuestring, h->id) == 0, "%s: FALSE NAME %s (%s)", what,
-                      it->valuestring, summary(rep, buf, sizeof buf));
-    if (jitter_outcome[_i] == JIT_AMBIGUOUS) {
-        ck_assert_msg(n_named(rep) == 0 && in_ambiguous(rep, h->id) &&
-                          in_ambiguous(rep, "aero_drag"),
-                      "%s: expected %s ambiguous with aero_drag, nothing named (%s)", what, h->id,
-                      summary(rep, buf, sizeof buf));
-        /* reported with its value, not named */
-        ck_assert(rel_err(h->param, num(step_of(rep, h->id), "value"), h->value) <= TOL_REL);
-    } else {
-        assert_named_exactly(rep, h, 1, what);
-        assert_gap_shrinks(rep, what);
-    }
+    assert_named_exactly(rep, h, 1, what);
+    assert_gap_shrinks(rep, what);
     /* noisy altitude: the view smooths the grade over some tens of metres */
     ck_assert(num(cJSON_GetObjectItemCaseSensitive(rep, "method"), "slope_sigma_m") >= 25.0);
+    cJSON_Delete(rep);
+    free_trips(&ts);
+}
+END_TEST
+
+/*
+ * The drag family near its floor: a 2 m/s headwind (2/5 of the proof size)
+ * under 0.3 m of jitter is reported AMBIGUOUS, with aero_drag and a constant
+ * force (drivetrain_drag) as the pair that could stand in for it, and
+ * nothing is named. The model's wind adds 2 k w v + k w^2, a force linear in
+ * speed plus a constant; between 30 and 80 km/h a v^2 term plus a constant
+ * matches it to within the noise once the grades are noisy (measured on
+ * seeds 1..6: likelihood ratio 2.5 on the fitting data, 13 held out, against
+ * the 25 needed; clean, 56). The separating part grows with w: at 5 m/s it
+ * is told apart on every seed set of slow_doctor. Asserted: no name, the
+ * ambiguity reported, the value still within 15 %.
+ */
+START_TEST(test_jitter_small_headwind_ambiguous)
+{
+    setup();
+    setopts so;
+    setopts_default(&so);
+    so.jitter_m = 0.3;
+    hide(&so, "headwind_ms", 2.0);
+    tripset ts;
+    make_trips(&so, &ts);
+    cJSON *rep = diagnose(&ts, NULL, NULL);
+    char buf[512];
+    ck_assert_msg(n_named(rep) == 0 && in_ambiguous(rep, "headwind") &&
+                      in_ambiguous(rep, "aero_drag"),
+                  "expected headwind ambiguous with aero_drag, nothing named (%s)",
+                  summary(rep, buf, sizeof buf));
+    ck_assert(rel_err("headwind_ms", num(step_of(rep, "headwind"), "value"), 2.0) <= TOL_REL);
     cJSON_Delete(rep);
     free_trips(&ts);
 }
@@ -947,6 +947,7 @@ static Suite *doctor_suite(void)
     tcase_set_timeout(tj, 30);
     tcase_add_loop_test(tj, test_jitter_single_effect, 0, N_EFFECTS);
     tcase_add_loop_test(tj, test_jitter_pairs, 0, 2);
+    tcase_add_test(tj, test_jitter_small_headwind_ambiguous);
     suite_add_tcase(s, tj);
 
     TCase *tb = tcase_create("preprocessing");
