@@ -1661,15 +1661,12 @@ static tw_status exchange_steps(doctor_ctx *c, dview *views, size_t nv, dresult 
                 evaluate(c, s2, idx, k, &e);
                 if (!e.ok)
                     continue;
-                if (e.rss >= cur.rss) {
-                    if (!told_apart(c, &cur, &e, n_eff / cur.n, 0.0) &&
-                        !res->steps[i].ambiguous && res->steps[i].n_alt < NE_MAX) {
-                        res->steps[i].ambiguous = 1;
-                        res->steps[i].alt[res->steps[i].n_alt++] = (int)j;
-                    }
+                /* clearly worse even on the linear screen: no contender */
+                if (e.rss >= cur.rss && told_apart(c, &cur, &e, n_eff / cur.n, 0.0))
                     continue;
-                }
-                /* the linear screen prefers j: refit for real */
+                /* the linear screen prefers j, or cannot tell: refit for real (a
+                 * nonlinear effect such as headwind, 2 k w v + k w^2, is
+                 * under-rated by its signature at the baseline) */
                 double th[NE_MAX];
                 memcpy(th, res->theta, c->ne * sizeof *th);
                 th[set[i]] = theta0[set[i]];

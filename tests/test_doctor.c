@@ -410,8 +410,8 @@ END_TEST
 
 /*
  * Pairs under 0.3 m GPS jitter: dc_resistance + rotational_inertia and
- * aux_power + aero_drag, both named within 15 % and the gap shrinking (5 and
- * 4 of 5 seed sets in slow_doctor, which prints the other pairs).
+ * aux_power + aero_drag, both named within 15 % and the gap shrinking (each
+ * on 5 of 5 seed sets in slow_doctor, which prints the other pairs).
  */
 START_TEST(test_jitter_pairs)
 {
