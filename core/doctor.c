@@ -823,9 +823,10 @@ out_free:
  * follows, while the headwind alone would have needed nothing. X is
  * tested against the model with A replaced by each alternative (each
  * single one, and all of them together) and X left out: when the data
- * cannot tell that smaller model from the full one, X joins A's group
- * (alternatives: A and that option; dep = A). Judged on the ambiguity
- * found before this pass (no chains). The views' state is left moved. */
+ * cannot tell that model from the full one, X joins A's group
+ * (alternatives: A and that option; dep = A). Options with more parameters
+ * than the full model are skipped. Judged on the ambiguity found before
+ * this pass (no chains). The views' state is left moved. */
 static tw_status recheck_dependents(doctor_ctx *c, dview *views, size_t nv, dresult *res,
                                     const double *theta0, tw_error *err)
 {
@@ -858,18 +859,23 @@ static tw_status recheck_dependents(doctor_ctx *c, dview *views, size_t nv, dres
             /* options: each alternative alone, then all of them */
             int n_opt = da->n_alt + (da->n_alt > 1);
             for (int o = 0; o < n_opt && !dx->ambiguous; o++) {
-                int idx[KMAX + NE_MAX], m = 0;
+                int idx[KMAX], m = 0;
                 for (int i = 0; i < k; i++)
                     if (i != a && i != x)
                         idx[m++] = all[i];
                 int first = o < da->n_alt ? o : 0, last = o < da->n_alt ? o + 1 : da->n_alt;
-                for (int q = first; q < last; q++) {
-                    int dup = 0;
-                    for (int i = 0; i < m; i++)
-                        dup |= idx[i] == da->alt[q];
-                    if (!dup && m < KMAX)
-                        idx[m++] = da->alt[q];
-                }
+                /* an option holding a selected effect (X itself, after an
+                 * exchange) says nothing about X: skipped */
+                int in_set = 0;
+                for (int q = first; q < last; q++)
+                    for (int i = 0; i < k; i++)
+                        in_set |= da->alt[q] == all[i];
+                /* and one with more parameters than the full model is not a
+                 * smaller explanation */
+                if (in_set || m + (last - first) > k)
+                    continue;
+                for (int q = first; q < last; q++)
+                    idx[m++] = da->alt[q];
                 memcpy(th, res->theta, c->ne * sizeof *th);
                 th[all[a]] = theta0[all[a]];
                 th[all[x]] = theta0[all[x]];
@@ -1340,7 +1346,7 @@ static tw_status build_report(doctor_ctx *c, dview *views, size_t nv, const dres
             st = TW_ENOMEM;
             goto out_free;
         }
-        char evidence[600];
+        char evidence[1024];
         int len = snprintf(evidence, sizeof evidence,
                            "HAC t = %.1f (%d s lags); fit RSS -%.1f %%; BIC %+.0f; held-out RMSE "
                            "%.1f -> %.1f W",

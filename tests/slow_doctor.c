@@ -88,6 +88,7 @@ static const condition conds[] = {
 static int n_seeds = 5;
 static long n_runs = 0, bounded_false = 0, n_worse = 0, pair_false = 0, n_final_moved = 0;
 static long proof_missed = 0; /* proof cells (realistic size, clean or 0.3 m jitter) missed */
+static int proof_ran = 0;     /* the recovery table ran: the proof bound was checked */
 
 static int in_pairs = 0; /* pairs: false names counted, not bounded */
 static double run_seconds = 0.0;
@@ -307,6 +308,7 @@ static int recovery_table(void)
            "ambiguous | fragile | not found | median err %% | max err %% | held-out gap shrinks "
            "|\n");
     printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    proof_ran = 1;
     for (int e = 0; e < N_EFFECTS; e++) {
         for (int sz = 0; sz < 2; sz++) {
             double scale = sz == 0 ? 1.0 : 0.5;
@@ -1401,21 +1403,24 @@ out_free:
 
 #define LEAF_LOG "../shared/data/leafspy/tripviewer_Log.csv"
 #define LEAF_CHUNKS 6
-#define LEAF_RADIUS_M 0.3125 /* from the log: RPM 7612 at 68 mph, reduction 8.193 */
+#define LEAF_RADIUS_M 0.3216 /* from the log: median of speed over RPM above 20 mph */
 #define LEAF_RATIO 8.193
 
-/* "34 11.28809" (degrees, minutes) -> decimal degrees; NaN when malformed. */
+/* "34 11.28809" (degrees, minutes) -> decimal degrees; NaN when malformed
+ * (minutes outside 0..60). */
 static double leaf_degrees(const char *s)
 {
+    while (*s == ' ')
+        s++;
     char *end;
     double deg = strtod(s, &end);
     if (end == s)
         return NAN;
     const char *m = end;
     double min = strtod(m, &end);
-    if (end == m)
+    if (end == m || !(min >= 0.0 && min < 60.0))
         return NAN;
-    return deg < 0.0 || s[0] == '-' ? deg - min / 60.0 : deg + min / 60.0;
+    return s[0] == '-' ? deg - min / 60.0 : deg + min / 60.0;
 }
 
 /* Columns 1 and 2 (Lat, Long) are "DD MM.mmmmm" strings: decimal degrees. */
@@ -1432,14 +1437,16 @@ static double leaf_cell(int c, const char *cellv)
  * trip_raw: epoch time -> time (from the log's start), Lat / Long (degrees
  * and minutes), Elv (ft) -> altitude, RPM -> motor_rpm, Pack Volts, Pack
  * Amps (positive = discharge, as ours). drive_only: the climate power (A/C
- * Pwr in 250 W steps plus Est Pwr Htr, the heater estimate, in 250 W
- * steps) is taken out of the current. OUT *climate_w: its mean over the
- * chunk, W. 0.2 Hz, ','. Returns 0, or -1 (absent, malformed). */
+ * Pwr, in 250 W steps) is taken out of the current. It is taken as the
+ * whole climate load: it tracks the log's two estimates, Est Pwr A/C plus
+ * Est Pwr Htr (correlation 0.86, means 366 and 390 W), better than the A/C
+ * estimate alone (0.71), so adding the heater estimate would count it twice.
+ * OUT *climate_w: its mean over the chunk, W. 0.2 Hz, ','. Returns 0, or -1
+ * (absent, malformed). */
 static int load_leaf(int chunk, int drive_only, trip_raw *r, double *climate_w)
 {
-    static const char *const names[] = {"epoch time", "Lat",        "Long",
-                                        "Elv",        "RPM",        "Pack Volts",
-                                        "Pack Amps",  "A/C Pwr(250w)", "Est Pwr Htr(250w)"};
+    static const char *const names[] = {"epoch time", "Lat",       "Long",      "Elv",
+                                        "RPM",        "Pack Volts", "Pack Amps", "A/C Pwr(250w)"};
     static const trip_channel chans[] = {TRIP_CH_TIME, TRIP_CH_LAT, TRIP_CH_LON, TRIP_CH_ALT,
                                          TRIP_CH_RPM,  TRIP_CH_VOLT, TRIP_CH_CURR};
     enum { NCOL = sizeof names / sizeof names[0], NCH = sizeof chans / sizeof chans[0] };
@@ -1453,7 +1460,7 @@ static int load_leaf(int chunk, int drive_only, trip_raw *r, double *climate_w)
         double t = x[0][k] - t0;
         if (!(t >= chunk * span) || (chunk < LEAF_CHUNKS - 1 && !(t < (chunk + 1) * span)))
             continue;
-        double climate = 250.0 * (x[7][k] + x[8][k]), volt = x[5][k];
+        double climate = 250.0 * x[7][k], volt = x[5][k];
         if (!isfinite(climate))
             climate = 0.0;
         climate_sum += climate;
@@ -1523,9 +1530,9 @@ static int leaf_trip(void)
     /* 1. the drive map from the drive-only power of chunks 1, 3, 5 */
     if (logset_map(&ls, label))
         goto out_free;
-    printf("The log: 84 min, 140 km of freeway at 0.2 Hz, split into %d chunks of equal time. "
+    printf("The log: 84 min, 143 km of freeway at 0.2 Hz, split into %d chunks of equal time. "
            "Profile: 1580 kg + 80 kg driver, Cd 0.28 x 2.27 m^2, Crr 0.009 (assumed), r %.4f m "
-           "(from RPM over speed), reduction 8.193, regen 93 Nm, 12 V load 300 W (logged). "
+           "(the median of speed over RPM), reduction 8.193, regen 93 Nm, 12 V load 300 W (logged). "
            "Drive map estimated on the drive-only power (climate taken out) of chunks 1, 3, 5: "
            "%d traction and %d regeneration seconds used; fitting energy error %+.2f %%.\n\n",
            NC, LEAF_RADIUS_M, (int)ls.dm->counts.used_traction, (int)ls.dm->counts.used_regen,
@@ -1621,6 +1628,7 @@ int main(void)
                proof_missed);
         return 1;
     }
-    printf("slow_doctor: ok (no false name under the bound; every proof run named its effect)\n");
+    printf("slow_doctor: ok (no false name under the bound%s)\n",
+           proof_ran ? "; every proof run named its effect" : "");
     return 0;
 }

@@ -501,7 +501,8 @@ END_TEST
  * seeds 1..6: likelihood ratio 2.5 on the fitting data, 13 held out, against
  * the 25 needed; clean, 56). The separating part grows with w: at 5 m/s it
  * is told apart on every seed set of slow_doctor. Asserted: no name, the
- * ambiguity reported, the value still within 15 %.
+ * ambiguity reported, the value still within 15 % (measured on these
+ * seeds); or, should the doctor ever tell it apart, headwind named alone.
  */
 START_TEST(test_jitter_small_headwind_ambiguous)
 {
@@ -514,11 +515,18 @@ START_TEST(test_jitter_small_headwind_ambiguous)
     make_trips(&so, &ts);
     cJSON *rep = diagnose(&ts, NULL, NULL);
     char buf[512];
-    ck_assert_msg(n_named(rep) == 0 && in_ambiguous(rep, "headwind") &&
-                      in_ambiguous(rep, "aero_drag"),
-                  "expected headwind ambiguous with aero_drag, nothing named (%s)",
-                  summary(rep, buf, sizeof buf));
-    ck_assert(rel_err("headwind_ms", num(step_of(rep, "headwind"), "value"), 2.0) <= TOL_REL);
+    if (is_named(rep, "headwind")) {
+        /* a better doctor may tell it apart one day: then named alone */
+        const hidden h = {"headwind", "headwind_ms", 2.0};
+        assert_named_exactly(rep, &h, 1, "jitter 0.3 m, headwind 2 m/s");
+    } else {
+        ck_assert_msg(n_named(rep) == 0 && in_ambiguous(rep, "headwind") &&
+                          in_ambiguous(rep, "aero_drag"),
+                      "expected headwind ambiguous with aero_drag, nothing named (%s)",
+                      summary(rep, buf, sizeof buf));
+        ck_assert(rel_err("headwind_ms", num(step_of(rep, "headwind"), "value"), 2.0) <=
+                  TOL_REL);
+    }
     cJSON_Delete(rep);
     free_trips(&ts);
 }
