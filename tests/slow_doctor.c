@@ -41,28 +41,13 @@
 #include "tripio.h"
 #include "vehicle.h"
 
+#include "hidden_effects.h" /* the effects and their realistic sizes */
+
 #define NTRIP 6
 #define MAXRUN 64
 
 static vehicle veh;
 
-typedef struct hidden {
-    const char *id, *param;
-    double value;
-} hidden;
-
-static const hidden effects[] = {
-    {"aux_power", "aux_power_delta_w", 60.0},
-    {"dc_resistance", "dc_resistance_ohm", 0.15},
-    {"rotational_inertia", "inertial_mass_kg", 20.0},
-    {"aero_drag", "cda_delta_m2", 0.05},
-    {"rolling_resistance", "crr_delta", 0.004},
-    {"payload", "payload_delta_kg", 20.0},
-    {"headwind", "headwind_ms", 5.0},
-    {"regen_limit", "regen_torque_scale", 0.6},
-    {"drivetrain_drag", "drag_torque_nm", 1.0},
-};
-#define N_EFFECTS (int)(sizeof effects / sizeof effects[0])
 
 typedef struct condition {
     const char *name;
@@ -1486,7 +1471,8 @@ static int load_leaf(int chunk, int drive_only, trip_raw *r, double *climate_w)
 
 /* The Leaf as a profile. From public figures (verify before relying on
  * them): 40 kWh ZE1, 1580 kg, Cd 0.28, frontal area 2.27 m^2, reduction
- * 8.193, 350 V. From the log: the wheel radius (RPM over speed), the 12 V
+ * 8.193, 350 V. From the log: the wheel radius (the median of speed over
+ * RPM), the 12 V
  * auxiliary load (Aux Pwr: 300 W throughout), the regen limit (the lowest
  * Torque Nm, -92.75). Assumed: an 80 kg driver, Crr 0.009, air 1.16 kg/m^3
  * (southern California, 0-600 m), reduction efficiency 0.97. The maps: the

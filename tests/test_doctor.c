@@ -37,6 +37,8 @@
 #include "synth.h"
 #include "vehicle.h"
 
+#include "hidden_effects.h"
+
 #define NTRIP 6
 #define MINUTES 40.0
 #define TOL_REL 0.15 /* issue 5: recover the parameter within 15 % */
@@ -45,26 +47,7 @@ static vehicle veh; /* the default profile (its smoothing as shipped) */
 
 static void setup(void) { vehicle_default(&veh); }
 
-/* ---- the effects and their realistic sizes (docs/doctor.md) -------------- */
-
-typedef struct hidden {
-    const char *id;    /* model.md section 6 id */
-    const char *param; /* its parameter */
-    double value;      /* realistic size */
-} hidden;
-
-static const hidden effects[] = {
-    {"aux_power", "aux_power_delta_w", 60.0},
-    {"dc_resistance", "dc_resistance_ohm", 0.15},
-    {"rotational_inertia", "inertial_mass_kg", 20.0},
-    {"aero_drag", "cda_delta_m2", 0.05},
-    {"rolling_resistance", "crr_delta", 0.004},
-    {"payload", "payload_delta_kg", 20.0},
-    {"headwind", "headwind_ms", 5.0},
-    {"regen_limit", "regen_torque_scale", 0.6},
-    {"drivetrain_drag", "drag_torque_nm", 1.0},
-};
-#define N_EFFECTS (int)(sizeof effects / sizeof effects[0])
+/* The effects and their realistic sizes: hidden_effects.h (docs/doctor.md). */
 
 /* ---- trips ------------------------------------------------------------------ */
 
