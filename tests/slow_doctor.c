@@ -1418,6 +1418,19 @@ static double leaf_cell(int c, const char *cellv)
     return end != cellv ? v : NAN;
 }
 
+enum { LEAF_NCOL = 8 };
+
+/* The log's columns, read once: OUT x[0..LEAF_NCOL) of *n rows (epoch time,
+ * Lat, Long, Elv, RPM, Pack Volts, Pack Amps, A/C Pwr), the caller frees
+ * each. Returns 0, or -1 (absent, malformed). */
+static int read_leaf(double **x, size_t *n)
+{
+    static const char *const names[LEAF_NCOL] = {"epoch time", "Lat",       "Long",
+                                                 "Elv",        "RPM",       "Pack Volts",
+                                                 "Pack Amps",  "A/C Pwr(250w)"};
+    return read_columns(LEAF_LOG, ',', names, LEAF_NCOL, leaf_cell, x, n);
+}
+
 /* Chunk `chunk` of LEAF_CHUNKS equal stretches of time of the log as a
  * trip_raw: epoch time -> time (from the log's start), Lat / Long (degrees
  * and minutes), Elv (ft) -> altitude, RPM -> motor_rpm, Pack Volts, Pack
@@ -1426,22 +1439,18 @@ static double leaf_cell(int c, const char *cellv)
  * whole climate load: it tracks the log's two estimates, Est Pwr A/C plus
  * Est Pwr Htr (correlation 0.86, means 366 and 390 W), better than the A/C
  * estimate alone (0.71), so adding the heater estimate would count it twice.
- * OUT *climate_w: its mean over the chunk, W. 0.2 Hz, ','. Returns 0, or -1
- * (absent, malformed). */
-static int load_leaf(int chunk, int drive_only, trip_raw *r, double *climate_w)
+ * OUT *climate_w: its mean over the chunk, W. x: the columns of read_leaf,
+ * n rows (0.2 Hz). Returns 0, or -1 (no memory, fewer than 2 samples). */
+static int load_leaf(double *const *x, size_t n, int chunk, int drive_only, trip_raw *r,
+                     double *climate_w)
 {
-    static const char *const names[] = {"epoch time", "Lat",       "Long",      "Elv",
-                                        "RPM",        "Pack Volts", "Pack Amps", "A/C Pwr(250w)"};
     static const trip_channel chans[] = {TRIP_CH_TIME, TRIP_CH_LAT, TRIP_CH_LON, TRIP_CH_ALT,
                                          TRIP_CH_RPM,  TRIP_CH_VOLT, TRIP_CH_CURR};
-    enum { NCOL = sizeof names / sizeof names[0], NCH = sizeof chans / sizeof chans[0] };
-    double *x[NCOL];
-    size_t n;
-    if (read_columns(LEAF_LOG, ',', names, NCOL, leaf_cell, x, &n))
+    enum { NCH = sizeof chans / sizeof chans[0] };
+    if (raw_with(r, chans, NCH, n))
         return -1;
-    int rc = raw_with(r, chans, NCH, n);
     double t0 = x[0][0], span = (x[0][n - 1] - t0) / LEAF_CHUNKS, climate_sum = 0.0;
-    for (size_t k = 0; !rc && k < n; k++) {
+    for (size_t k = 0; k < n; k++) {
         double t = x[0][k] - t0;
         if (!(t >= chunk * span) || (chunk < LEAF_CHUNKS - 1 && !(t < (chunk + 1) * span)))
             continue;
@@ -1458,23 +1467,19 @@ static int load_leaf(int chunk, int drive_only, trip_raw *r, double *climate_w)
         r->ch[TRIP_CH_VOLT][m] = volt;
         r->ch[TRIP_CH_CURR][m] = x[6][k] - (drive_only && volt > 0.0 ? climate / volt : 0.0);
     }
-    if (!rc && r->n < 2) {
+    if (r->n < 2) {
         trip_raw_free(r);
-        rc = -1;
+        return -1;
     }
-    if (!rc)
-        *climate_w = climate_sum / (double)r->n;
-    for (int c = 0; c < NCOL; c++)
-        free(x[c]);
-    return rc;
+    *climate_w = climate_sum / (double)r->n;
+    return 0;
 }
 
 /* The Leaf as a profile. From public figures (verify before relying on
  * them): 40 kWh ZE1, 1580 kg, Cd 0.28, frontal area 2.27 m^2, reduction
  * 8.193, 350 V. From the log: the wheel radius (the median of speed over
- * RPM), the 12 V
- * auxiliary load (Aux Pwr: 300 W throughout), the regen limit (the lowest
- * Torque Nm, -92.75). Assumed: an 80 kg driver, Crr 0.009, air 1.16 kg/m^3
+ * RPM), the 12 V auxiliary load (Aux Pwr: 300 W throughout), the regen limit
+ * (the lowest Torque Nm, -92.75). Assumed: an 80 kg driver, Crr 0.009, air 1.16 kg/m^3
  * (southern California, 0-600 m), reduction efficiency 0.97. The maps: the
  * drive map comes from the log (drivemap_estimate). The speed is the motor
  * rpm (unsmoothed); the elevation is in whole feet at one sample per
@@ -1506,13 +1511,21 @@ static int leaf_trip(void)
         printf("the Leaf profile is invalid (%s): skipped\n", err.message);
         goto out_free;
     }
+    double *x[LEAF_NCOL];
+    size_t n;
+    if (read_leaf(x, &n)) {
+        printf("%s: unreadable: skipped\n", LEAF_LOG);
+        goto out_free;
+    }
     for (int i = 0; i < NC; i++) {
         double c2;
-        ls.ok[i] = load_leaf(i, 1, &ls.drive[i], &ls.aux[i]) == 0 &&
-                   load_leaf(i, 0, &ls.raw[i], &c2) == 0;
+        ls.ok[i] = load_leaf(x, n, i, 1, &ls.drive[i], &ls.aux[i]) == 0 &&
+                   load_leaf(x, n, i, 0, &ls.raw[i], &c2) == 0;
         if (!ls.ok[i])
             printf("%s: unreadable: skipped\n", label[i]);
     }
+    for (int c = 0; c < LEAF_NCOL; c++)
+        free(x[c]);
     /* 1. the drive map from the drive-only power of chunks 1, 3, 5 */
     if (logset_map(&ls, label))
         goto out_free;
